@@ -1,0 +1,3 @@
+from savibench.cli import main
+
+main()
