@@ -1,0 +1,88 @@
+"""Figures (matplotlib, headless): top-down scene maps and egocentric view strips."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+
+from savibench.sim.scene import Scene  # noqa: E402
+from savibench.sim.semantics import ROOM_TYPES  # noqa: E402
+
+_ROOM_CMAP = plt.get_cmap("Pastel1", len(ROOM_TYPES))
+
+
+def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True) -> None:
+    """Draw rooms (coloured by type), doorways, navigation nodes/edges and objects onto ``ax``."""
+    for room in scene.rooms:
+        x0, y0, x1, y1 = room.bounds
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=_ROOM_CMAP(ROOM_TYPES.index(room.type)),
+                               edgecolor="black", linewidth=1.6))
+        if labels:
+            ax.text(x0 + 0.15, y1 - 0.15, room.type.replace("_", " "), fontsize=6, va="top", ha="left",
+                    color="dimgray", style="italic")
+    for door in scene.doorways:
+        (ax_, ay), (bx, by) = door.endpoints
+        ax.plot([ax_, bx], [ay, by], color="white", linewidth=2.4, solid_capstyle="butt")
+    if graph:
+        pos = scene.node_positions
+        src, heading = np.nonzero(scene.forward_table >= 0)
+        dst = scene.forward_table[src, heading]
+        keep = src < dst
+        segs = np.stack([pos[src[keep], :2], pos[dst[keep], :2]], axis=1)
+        for (xa, ya), (xb, yb) in segs:
+            ax.plot([xa, xb], [ya, yb], color="#9aa", linewidth=0.4, zorder=1)
+        ax.scatter(pos[:, 0], pos[:, 1], s=2, color="#577", zorder=2)
+    for obj in scene.objects:
+        x0, y0, x1, y1 = obj.footprint
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor="#c84", edgecolor="#642",
+                               alpha=0.8, zorder=3))
+        if labels:
+            ax.text((x0 + x1) / 2, (y0 + y1) / 2, obj.category.replace("_", " "), fontsize=4.5,
+                    ha="center", va="center", zorder=4)
+    xmax = max(r.bounds[2] for r in scene.rooms)
+    ymax = max(r.bounds[3] for r in scene.rooms)
+    ax.set_xlim(-0.5, xmax + 0.5)
+    ax.set_ylim(-0.5, ymax + 0.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+
+
+def save_scene_map(scene: Scene, path: Path) -> Path:
+    """Write a top-down map PNG of ``scene``."""
+    xmax = max(r.bounds[2] for r in scene.rooms)
+    ymax = max(r.bounds[3] for r in scene.rooms)
+    fig, ax = plt.subplots(figsize=(max(6, xmax * 0.45), max(4, ymax * 0.45)), dpi=150)
+    draw_scene_map(scene, ax)
+    ax.set_title(f"{scene.scene_id}: {len(scene.rooms)} rooms, {len(scene.objects)} objects, "
+                 f"{scene.num_nodes} nodes")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def save_view_strip(scene: Scene, node: int, path: Path) -> Path:
+    """Write a PNG with the four egocentric RGB views (top) and depth views (bottom) at ``node``."""
+    fig, axes = plt.subplots(2, 4, figsize=(10, 5.4), dpi=120)
+    names = ("+x (h=0)", "+y (h=1)", "-x (h=2)", "-y (h=3)")
+    for heading in range(4):
+        rgb, depth = scene.render(node, heading)
+        axes[0, heading].imshow(rgb, interpolation="nearest")
+        axes[0, heading].set_title(f"facing {names[heading]}", fontsize=8)
+        axes[1, heading].imshow(depth[..., 0], cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+        for ax in axes[:, heading]:
+            ax.set_xticks([])
+            ax.set_yticks([])
+    x, y, _ = scene.node_positions[node]
+    fig.suptitle(f"{scene.scene_id} node {node} at ({x:.1f}, {y:.1f}): RGB (top), depth 0-10 m (bottom)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
