@@ -277,6 +277,17 @@ def load_scene(split: str, index: int, preset: str = "cpu", image_size: int | No
     return scene
 
 
+def navigation_scene(split: str, index: int, preset: str = "cpu") -> Scene:
+    """The scene's graph and objects: from the cache when built, else built without views (fast).
+
+    Episode generation and statistics need no views; the navigation data is identical either way.
+    """
+    path = scene_cache_path(split, index, preset)
+    if path.exists():
+        return load_scene(split, index, preset)
+    return build_scene(split, index, preset, render=False)
+
+
 def load_scene_by_id(value: str) -> Scene:
     """The scene with public id ``value`` (e.g. 'cpu-test-03')."""
     preset, split, index = parse_scene_id(value)
