@@ -41,7 +41,8 @@ def fewest_actions_action(scene: Scene, actions_to_go: np.ndarray, node: int, he
     here = actions_to_go[node, heading]
     if here == 1:
         return STOP
-    candidates = [(actions_to_go[node, (heading + 1) % 4], TURN_LEFT), (actions_to_go[node, (heading - 1) % 4], TURN_RIGHT)]
+    candidates = [(actions_to_go[node, (heading + 1) % 4], TURN_LEFT),
+                  (actions_to_go[node, (heading - 1) % 4], TURN_RIGHT)]
     ahead = scene.forward_table[node, heading]
     if ahead >= 0:
         candidates.insert(0, (actions_to_go[ahead, heading], MOVE_FORWARD))
