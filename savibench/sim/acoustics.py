@@ -1,0 +1,537 @@
+"""Binaural room impulse responses for (source position, receiver node, heading): rooms and portals.
+
+The model, as game and VR audio engines build it:
+
+* **Inside a room** the early sound is the image-source model of a rectangular box (pyroomacoustics
+  ``ShoeBox`` with the room's absorption). In a box every image is an affine map of the source,
+  ``image = sign * source + offset`` per axis, with a damping that does not depend on where the
+  source is; the map is read once per room from two pyroomacoustics runs and then evaluated for any
+  source. The order (6-10) is the lowest that leaves no image missing closer than the hand-over
+  distance (where about ``EARLY_IMAGES`` images lie); farther images give way to the late tail.
+* **Between rooms** sound follows the shortest chain of doorways (Dijkstra over a graph of doorways
+  whose edges are in-room distances) and crosses each opening at the point that minimises the path,
+  so a straight line through an opening is neither bent nor attenuated. It re-enters the listener's
+  room as a virtual source at the last opening, delayed by the total path length / c, spread as
+  1 / (total path length), and attenuated by a diffraction loss of ``DIFFRACTION_DB_PER_DEGREE`` per
+  degree of bending at every doorway: 0 dB on a straight line, 11 dB for a right-angle turn, a
+  broadband linear stand-in for the shadow-zone loss of a wedge at mid frequencies. Every doorway of
+  the listener's room gets such a virtual source, reached by a chain that avoids the listener's
+  room; its image sources in that room each pay the loss of their own bend at the opening.
+* **The late tail** is noise, decorrelated between the ears and fixed by the scene, under the
+  statistical image-source envelope: energy 4 pi c / V * exp(-13.8 t / T60) per unit time, with the
+  Eyring T60 of the listener's room, scaled to the energy of the images in the last
+  ``MATCH_DISTANCE`` before the hand-over. Early images fade out and the tail fades in, in energy,
+  over ``CROSSFADE_DISTANCE``, so the decay continues without a step. In long rooms the hand-over
+  moves out to ``EARLY_SPAN`` past the first arrival, so a far direct sound is never lost.
+* **Binaural rendering** uses a spherical head: Woodworth's ITD on the lateral angle (which mirrors
+  sources behind the ears) and Brown & Duda's one-pole/one-zero head shadow per ear, applied in the
+  frequency domain with exact fractional delays.
+
+Furniture is left out of the acoustic geometry: walls, floors, ceilings and doorways alone shape
+the sound. Reflections in the source's room are not carried through doorways into other rooms.
+Pressure is normalised to 1 at 1 m in free field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import json
+import zlib
+from collections import OrderedDict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pyroomacoustics as pra
+import scipy.fft
+import scipy.integrate
+import threadpoolctl
+from scipy.sparse.csgraph import shortest_path
+
+from savibench.errors import SavibenchError
+from savibench.sim.cache import cache_dir, load_entry, save_entry
+from savibench.sim.types import EAR_HEIGHT, HEADING_VECTORS, Doorway, Room
+
+if TYPE_CHECKING:
+    from savibench.sim.scene import Scene
+
+ACOUSTICS_VERSION = "a1"
+SAMPLE_RATE = 16000  # Hz
+SPEED_OF_SOUND = 343.0  # m/s
+HEAD_RADIUS = 0.0875  # m
+# 1 s: the longest Eyring T60 of generated rooms (absorption >= 0.1) is about 1.1 s, and T20 needs
+# the decay down to -25 dB (0.42 T60) while truncating the Schroeder integral still costs nothing
+# there; test rooms up to T60 = 1.7 s keep the bias below 5%.
+RIR_LENGTH = 16000
+EARLY_IMAGES = 120  # images expected closer than the hand-over distance
+MAX_ORDERS = range(6, 11)  # image-source orders tried, lowest first
+CROSSFADE_DISTANCE = 2.0  # m of path over which early images hand over to the tail
+EARLY_SPAN = 6.0  # m; the early part always reaches this far past the first arrival (long rooms)
+MATCH_DISTANCE = 4.0  # m of early images before the hand-over that set the tail's level
+DIFFRACTION_DB_PER_DEGREE = 0.12
+MIN_DISTANCE = 0.25  # m; closer sources are rendered as if at this distance
+RIR_CACHE_SIZE = 128  # RIRs (128 kB each) kept in memory per scene
+_ALPHA_MIN, _THETA_MIN = 0.1, 150.0  # Brown & Duda head-shadow constants (theta in degrees)
+_TAPER_HZ = (7000.0, 8000.0)  # raised-cosine roll-off to Nyquist, so fractional delays ring briefly
+_EARLY_MARGIN = 64  # samples of the early FFT grid kept free around the arrivals
+_TRAVELLED = SPEED_OF_SOUND * np.arange(RIR_LENGTH) / SAMPLE_RATE  # m of path at each sample
+_ROOM_ARRAYS = ("image_sign", "image_offset", "image_damping", "image_order", "wall_keep")
+
+
+def eyring_t60(volume: float, surface: float, absorption: float) -> float:
+    """Eyring reverberation time in seconds: 0.161 V / (-S ln(1 - absorption))."""
+    return 0.161 * volume / (-surface * np.log1p(-absorption))
+
+
+@dataclass
+class RoomAcoustics:
+    """Per-room precomputation: the box, its Eyring T60 and its image-source lattice.
+
+    Image ``i`` of a source at local position ``s`` (metres from the room's lower corner) lies at
+    ``image_sign[i] * s + image_offset[i]``. Images up to ``max_order`` are rendered; those of the
+    next order only tell how far the rendered set is complete. ``wall_keep[i, w]`` is False for images
+    that coincide with a less reflected one when the source sits on vertical wall ``w`` (west, east,
+    south, north).
+    """
+
+    room_id: int
+    origin: np.ndarray  # (3,) lower corner, m
+    dims: np.ndarray  # (3,) box size, m
+    t60: float  # s, Eyring
+    max_order: int
+    handover_distance: float  # m; images closer than this (or than EARLY_SPAN past the first) are rendered
+    image_sign: np.ndarray  # (n, 3) int8
+    image_offset: np.ndarray  # (n, 3) m
+    image_damping: np.ndarray  # (n,) pressure factor of the reflections
+    image_order: np.ndarray  # (n,) number of reflections, up to max_order + 1
+    wall_keep: np.ndarray  # (n, 4) bool
+
+    @property
+    def volume(self) -> float:
+        """Air volume in m^3."""
+        return float(np.prod(self.dims))
+
+
+def _pra_images(dims: np.ndarray, absorption: float, order: int,
+                source: np.ndarray) -> tuple[np.ndarray, ...]:
+    """pyroomacoustics images (n, 3), damping (n,), orders (n,) and lattice indices (n, 3), by lattice."""
+    room = pra.ShoeBox(dims, fs=SAMPLE_RATE, max_order=order, materials=pra.Material(absorption))
+    room.add_source(source)
+    room.add_microphone(dims / 2)
+    room.image_source_model()
+    found = room.sources[0]
+    by_lattice = np.lexsort(found.orders_xyz)
+    return (found.images[:, by_lattice].T, found.damping[0, by_lattice], found.orders[by_lattice],
+            found.orders_xyz[:, by_lattice].T)
+
+
+def _completeness_radius(dims: np.ndarray, absorption: float, order: int) -> float:
+    """Distance within which no image above ``order`` lies, for any source and receiver in the box."""
+    _, _, orders, lattice = _pra_images(dims, absorption, order + 1, dims * 0.5)
+    cells_between = np.clip(np.abs(lattice[orders == order + 1]) - 1, 0, None) * dims
+    return float(np.sqrt((cells_between**2).sum(axis=1)).min())
+
+
+def _wall_keep(sign: np.ndarray, offset: np.ndarray, orders: np.ndarray, dims: np.ndarray) -> np.ndarray:
+    """(n, 4): for a source on each vertical wall, keep the least reflected image at each position."""
+    keep = np.zeros((len(sign), 4), dtype=bool)
+    for wall in range(4):
+        source = dims * np.array([0.37, 0.41, 0.53])
+        source[wall // 2] = dims[wall // 2] * (wall % 2)
+        # Images of a point on a wall lie at whole boxes along its axis and at generic fractions
+        # along the others, so rounding to a thousandth of the box groups coincident ones exactly.
+        cells = np.round((sign * source + offset) / dims * 1000).astype(np.int64)
+        group = np.unique(cells, axis=0, return_inverse=True)[1].ravel()
+        by_group = np.lexsort((orders, group))
+        keep[by_group[np.r_[True, np.diff(group[by_group]) != 0]], wall] = True
+    return keep
+
+
+def room_acoustics(room: Room) -> RoomAcoustics:
+    """A room's acoustic precomputation, from pyroomacoustics runs on the box of its wall lines."""
+    x0, y0, x1, y1 = room.bounds
+    dims = np.array([x1 - x0, y1 - y0, room.height], dtype=float)
+    surface = 2.0 * float(dims[0] * dims[1] + dims[2] * (dims[0] + dims[1]))
+    target = (3.0 * float(np.prod(dims)) * EARLY_IMAGES / (4.0 * np.pi)) ** (1 / 3)
+    for order in MAX_ORDERS:
+        complete = _completeness_radius(dims, room.absorption, order)
+        if complete >= target:
+            break
+    first, second = dims * np.array([0.31, 0.43, 0.37]), dims * np.array([0.62, 0.27, 0.71])
+    images, damping, orders, _ = _pra_images(dims, room.absorption, order + 1, first)
+    sign = np.round((_pra_images(dims, room.absorption, order + 1, second)[0] - images) / (second - first))
+    offset = images - sign * first
+    return RoomAcoustics(room.id, np.array([x0, y0, 0.0]), dims, eyring_t60(float(np.prod(dims)), surface,
+                         room.absorption), order, min(target, complete), sign.astype(np.int8), offset,
+                         damping.astype(np.float64), orders.astype(np.int16),
+                         _wall_keep(sign, offset, orders, dims))
+
+
+@dataclass(frozen=True)
+class _FrequencyGrid:
+    """An FFT grid of ``size`` samples: head-shadow terms and the factorisation of its bins.
+
+    Bin k = high * low_steps + low, so exp(-j w_k tau) is the product of one phasor from a table over
+    ``high`` and one over ``low``, and a sum over arrivals becomes a product of two small matrices.
+    """
+
+    size: int
+    low_steps: int
+    high_steps: int
+    pole: np.ndarray  # (bins,) complex64: anti-ringing taper / (1 + j w / 2 w0)
+    zero: np.ndarray  # (bins,) complex64: j w / 2 w0
+
+
+@functools.lru_cache(maxsize=8)
+def _frequency_grid(size: int) -> _FrequencyGrid:
+    bins = size // 2 + 1
+    low_steps = int(np.ceil(np.sqrt(bins)))
+    frequency = np.arange(bins) * SAMPLE_RATE / size
+    taper = np.cos(np.pi / 2 * np.clip((frequency - _TAPER_HZ[0]) / (_TAPER_HZ[1] - _TAPER_HZ[0]), 0, 1)) ** 2
+    corner = 2 * np.pi * frequency / (2 * SPEED_OF_SOUND / HEAD_RADIUS)
+    pole, zero = (taper / (1 + 1j * corner)).astype(np.complex64), (1j * corner).astype(np.complex64)
+    return _FrequencyGrid(size, low_steps, int(np.ceil(bins / low_steps)), pole, zero)
+
+
+def _unit_phasors(cycles: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """exp(-2 pi j cycles steps) as complex64 (n, len(steps)), the phase reduced in float64 first."""
+    phase = (2 * np.pi * np.mod(np.outer(cycles, steps), 1.0)).astype(np.float32)
+    phasors = np.empty(phase.shape, dtype=np.complex64)
+    np.cos(phase, out=phasors.real)
+    np.negative(np.sin(phase), out=phasors.imag)
+    return phasors
+
+
+@functools.cache
+def _blas() -> threadpoolctl.ThreadpoolController:
+    return threadpoolctl.ThreadpoolController()
+
+
+def _ear_spectrum(grid: _FrequencyGrid, delays: np.ndarray, amplitude: np.ndarray,
+                  alpha: np.ndarray) -> np.ndarray:
+    """One ear's spectrum on ``grid``: every arrival an exact fractional delay through the head shadow.
+
+    Brown & Duda's H = (1 + j alpha w / 2 w0) / (1 + j w / 2 w0) splits into a sum weighted by the
+    amplitudes and one weighted by amplitude * alpha, both from one matrix product.
+    """
+    cycles = delays * (SAMPLE_RATE / grid.size)
+    high = _unit_phasors(cycles, np.arange(grid.high_steps) * grid.low_steps)
+    low = _unit_phasors(cycles, np.arange(grid.low_steps))
+    weights = np.stack([amplitude, amplitude * alpha]).astype(np.float32)
+    weighted_high = (weights[:, :, None] * high[None]).transpose(0, 2, 1).reshape(-1, len(delays))
+    with _blas().limit(limits=1, user_api="blas"):  # products this small only lose to thread contention
+        plain, shaded = (weighted_high @ low).reshape(2, -1)[:, : len(grid.pole)]
+    return grid.pole * (plain + grid.zero * shaded)
+
+
+def early_response(directions: np.ndarray, delays: np.ndarray, amplitude: np.ndarray,
+                   heading: int) -> np.ndarray:
+    """(2, RIR_LENGTH) binaural sum of discrete arrivals at a spherical head facing ``heading``.
+
+    ``directions`` (n, 3) are unit vectors from the head towards each arrival, ``delays`` (n,) seconds
+    below ``RIR_LENGTH / SAMPLE_RATE``, ``amplitude`` (n,) pressures. Each arrival gets Woodworth's
+    ITD on its lateral angle and Brown & Duda's shadow per ear, on the shortest FFT grid holding them.
+    """
+    response = np.zeros((2, RIR_LENGTH))
+    if len(delays) == 0:
+        return response
+    facing = HEADING_VECTORS[heading]
+    lateral_sine = np.clip(directions @ np.array([facing[1], -facing[0], 0.0]), -1.0, 1.0)  # + is right
+    itd = HEAD_RADIUS / SPEED_OF_SOUND * (np.arcsin(lateral_sine) + lateral_sine)  # > 0: right ear leads
+    start = max(int(delays.min() * SAMPLE_RATE) - _EARLY_MARGIN, 0)
+    span = delays.max() * SAMPLE_RATE - start + 2 * _EARLY_MARGIN
+    size = min(1 << int(np.ceil(np.log2(max(span, 1024)))), RIR_LENGTH)
+    start = min(start, RIR_LENGTH - size)
+    grid, spectra = _frequency_grid(size), []
+    for ear_axis, shift in ((-1.0, 0.5), (1.0, -0.5)):  # left, right
+        incidence = np.degrees(np.arccos(ear_axis * lateral_sine))
+        alpha = (1 + _ALPHA_MIN / 2) + (1 - _ALPHA_MIN / 2) * np.cos(np.pi * incidence / _THETA_MIN)
+        spectra.append(_ear_spectrum(grid, delays + shift * itd - start / SAMPLE_RATE, amplitude, alpha))
+    response[:, start : start + size] = scipy.fft.irfft(np.stack(spectra), n=size, axis=1)
+    return response
+
+
+@dataclass
+class _Emitter:
+    """A source as the listener's room sees it: the real one, or a virtual one at a doorway."""
+
+    position: np.ndarray  # (3,) m
+    pre_distance: float  # m of path before this point
+    loss_db: float  # diffraction loss at the doorways before the last one
+    wall: int  # wall of the listener's room the virtual source sits on (west, east, south, north); -1: real
+    incoming: np.ndarray | None  # (3,) unit direction of travel into the last opening
+
+
+def _shortest_crossings(start: np.ndarray, end: np.ndarray, doors: list[Doorway]) -> np.ndarray:
+    """(m, 2) points on the chain's openings that minimise the 2-D path start -> ... -> end.
+
+    Coordinate descent on a convex problem: each point moves to its exact minimiser given its
+    neighbours (the straight line to one neighbour mirrored across the wall), clipped to the opening.
+    """
+    points = np.array([door.center for door in doors], dtype=float)
+    for _ in range(50):
+        moved = 0.0
+        for k, door in enumerate(doors):
+            along = 0 if door.axis == 0 else 1  # coordinate that runs along the wall
+            before = start if k == 0 else points[k - 1]
+            after = end if k == len(doors) - 1 else points[k + 1]
+            line = door.center[1 - along]
+            gaps = abs(before[1 - along] - line), abs(after[1 - along] - line)
+            share = gaps[0] / sum(gaps) if sum(gaps) > 1e-12 else 0.5
+            lo, hi = door.center[along] - door.width / 2, door.center[along] + door.width / 2
+            target = min(max(before[along] + (after[along] - before[along]) * share, lo), hi)
+            moved, points[k, along] = max(moved, abs(target - points[k, along])), target
+        if moved < 1e-7:
+            break
+    return points
+
+
+def _bend_degrees(incoming: np.ndarray, outgoing: np.ndarray) -> np.ndarray:
+    """Angle in degrees between unit directions of travel, over the last axis."""
+    return np.degrees(np.arccos(np.clip((incoming * outgoing).sum(axis=-1), -1.0, 1.0)))
+
+
+def _unit_tail_energy(inside: np.ndarray, pre_distance: float, room: RoomAcoustics) -> np.ndarray:
+    """Statistical late energy per metre of path, ``inside`` metres into the room after ``pre_distance``.
+
+    Image sources fill space at 4 pi d^2 / V per metre; each carries (1 / (pre + d))^2 and loses
+    energy at the Eyring rate, 13.8 / (c T60) per metre.
+    """
+    spread = (inside / np.maximum(inside + pre_distance, MIN_DISTANCE)) ** 2
+    return 4 * np.pi / room.volume * spread * np.exp(-13.8 * inside / (SPEED_OF_SOUND * room.t60))
+
+
+def _geometry_key(scene: Scene) -> str:
+    """Everything the acoustics depend on, as text: it seeds the tail noise and validates cache entries."""
+    rooms = [[r.id, list(r.bounds), r.height, r.absorption] for r in scene.rooms]
+    doors = [[d.id, list(d.rooms), list(d.center), d.axis, d.width, d.height] for d in scene.doorways]
+    return json.dumps({"version": ACOUSTICS_VERSION, "rooms": rooms, "doorways": doors})
+
+
+def acoustics_cache_path(scene: Scene) -> Path:
+    """Default cache entry of a scene's acoustics, keyed by its content hash and :data:`ACOUSTICS_VERSION`."""
+    return cache_dir() / "acoustics" / ACOUSTICS_VERSION / f"{scene.content_hash}.npz"
+
+
+class SceneAcoustics:
+    """Per-scene acoustic precomputation and an in-memory LRU of recent binaural RIRs.
+
+    >>> acoustics = SceneAcoustics.load(scene)                    # doctest: +SKIP
+    >>> rir = acoustics.rir((3.2, 1.5, 0.8), node=12, heading=0)  # (2, RIR_LENGTH), left ear first
+    """
+
+    def __init__(self, scene: Scene, _entry: tuple[dict[str, np.ndarray], dict] | None = None) -> None:
+        self.scene = scene
+        if _entry is None:
+            self.rooms = tuple(room_acoustics(room) for room in scene.rooms)
+            self._portal_distance, self._portal_previous = self._portal_graph()
+            seed = int.from_bytes(hashlib.sha256(_geometry_key(scene).encode()).digest()[:8], "little")
+            self._noise = np.random.default_rng(seed).standard_normal((2, 2 * RIR_LENGTH)).astype(np.float32)
+        else:
+            arrays, meta = _entry
+            ends = np.cumsum([0] + [room["images"] for room in meta["rooms"]])
+            self.rooms = tuple(RoomAcoustics(
+                room["room_id"], np.array(room["origin"]), np.array(room["dims"]), room["t60"],
+                room["max_order"], room["handover_distance"], *(arrays[name][lo:hi] for name in _ROOM_ARRAYS))
+                for room, lo, hi in zip(meta["rooms"], ends[:-1], ends[1:], strict=True))
+            self._portal_distance = arrays["portal_distance"]
+            self._portal_previous = arrays["portal_previous"]
+            self._noise = arrays["tail_noise"]
+        self._room_index = {room.id: k for k, room in enumerate(scene.rooms)}
+        self._recent: OrderedDict[tuple, np.ndarray] = OrderedDict()
+
+    def _portal_graph(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per listener room, shortest doorway-to-doorway paths that do not cross that room."""
+        doors, count = self.scene.doorways, len(self.scene.doorways)
+        centres = np.array([door.center for door in doors], dtype=float).reshape(count, 2)
+        distance = np.full((len(self.scene.rooms), count, count), np.inf)
+        previous = np.full(distance.shape, -9999, dtype=np.int32)
+        for listener_index, listener in enumerate(self.scene.rooms):
+            weights = np.zeros((count, count))
+            for room in self.scene.rooms:
+                if room.id == listener.id:
+                    continue
+                members = [k for k, door in enumerate(doors) if room.id in door.rooms]
+                for a in members:
+                    gaps = np.linalg.norm(centres[members] - centres[a], axis=1)
+                    weights[a, members] = np.where(np.array(members) == a, 0.0, np.maximum(gaps, 1e-6))
+            if count:
+                distance[listener_index], previous[listener_index] = shortest_path(
+                    weights, directed=False, return_predecessors=True)
+        return distance, previous
+
+    def save(self, path: Path | None = None) -> Path:
+        """Write the precomputation, atomic and checksummed, to ``path`` or :func:`acoustics_cache_path`."""
+        path = Path(path) if path is not None else acoustics_cache_path(self.scene)
+        arrays = {name: np.concatenate([getattr(room, name) for room in self.rooms]) for name in _ROOM_ARRAYS}
+        arrays.update(portal_distance=self._portal_distance, portal_previous=self._portal_previous,
+                      tail_noise=self._noise)
+        scalars = [f.name for f in dataclasses.fields(RoomAcoustics) if f.name not in _ROOM_ARRAYS]
+        rooms = [{name: np.asarray(getattr(room, name)).tolist() for name in scalars}
+                 | {"images": len(room.image_sign)} for room in self.rooms]
+        save_entry(path, arrays, {"geometry": _geometry_key(self.scene), "rooms": rooms})
+        return path
+
+    @classmethod
+    def load(cls, scene: Scene, path: Path | None = None) -> SceneAcoustics:
+        """The scene's acoustics from its cache entry; built and saved when missing, stale or corrupt."""
+        path = Path(path) if path is not None else acoustics_cache_path(scene)
+        entry = load_entry(path)
+        if entry is not None and entry[1].get("geometry") == _geometry_key(scene):
+            return cls(scene, entry)
+        acoustics = cls(scene)
+        acoustics.save(path)
+        return acoustics
+
+    def _checked(self, source_xyz: object, node: object, heading: object) -> tuple[np.ndarray, int, int, int]:
+        """(source rounded to 1 mm, its room id, node, heading), or a one-line error naming the range."""
+        count = self.scene.num_nodes
+        if isinstance(node, bool) or not isinstance(node, int | np.integer) or not 0 <= node < count:
+            raise SavibenchError(f"receiver node {node!r} is not a node of scene {self.scene.scene_id}: "
+                                 f"allowed 0..{count - 1}.")
+        if isinstance(heading, bool) or not isinstance(heading, int | np.integer) or not 0 <= heading < 4:
+            raise SavibenchError(f"heading {heading!r} is invalid: allowed 0, 1, 2, 3 "
+                                 "(0 faces +x, 1 faces +y, 2 faces -x, 3 faces -y).")
+        source = np.round(np.asarray(source_xyz, dtype=float), 3)
+        if source.shape != (3,) or not np.all(np.isfinite(source)):
+            raise SavibenchError(f"source position {source_xyz!r} is not a finite (x, y, z) point in metres.")
+        for room in self.scene.rooms:
+            if room.contains(source[0], source[1]) and 0.0 <= source[2] <= room.height:
+                return source, room.id, int(node), int(heading)
+        extent = max(r.bounds[2] for r in self.scene.rooms), max(r.bounds[3] for r in self.scene.rooms)
+        raise SavibenchError(f"source position {tuple(source.tolist())} is outside every room of scene "
+                             f"{self.scene.scene_id}: allowed x in 0..{extent[0]}, y in 0..{extent[1]}, "
+                             "z between floor and ceiling.")
+
+    def _emitters(self, source: np.ndarray, source_room: int, receiver: np.ndarray,
+                  listener: int) -> list[_Emitter]:
+        """The real source when it shares the listener's room, else one virtual source per doorway."""
+        if source_room == listener:
+            return [_Emitter(source, 0.0, 0.0, -1, None)]
+        doors, row = self.scene.doorways, self._room_index[listener]
+        exits = [k for k, door in enumerate(doors) if source_room in door.rooms]
+        emitters = []
+        for entry in (k for k, door in enumerate(doors) if listener in door.rooms):
+            costs = [np.hypot(*(source[:2] - doors[k].center)) + self._portal_distance[row, k, entry]
+                     for k in exits]
+            if exits and np.isfinite(min(costs)):
+                exit_door, chain = exits[int(np.argmin(costs))], [entry]
+                while chain[-1] != exit_door:
+                    chain.append(int(self._portal_previous[row, exit_door, chain[-1]]))
+                emitters.append(self._virtual_source(source, receiver, [doors[k] for k in reversed(chain)],
+                                                     self.scene.rooms[row]))
+        return emitters
+
+    @staticmethod
+    def _virtual_source(source: np.ndarray, receiver: np.ndarray, chain: list[Doorway],
+                        room: Room) -> _Emitter:
+        """The virtual source at the last opening of ``chain``; heights vary linearly along the path."""
+        plan = np.vstack([source[:2], _shortest_crossings(source[:2], receiver[:2], chain), receiver[:2]])
+        travelled = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(plan, axis=0), axis=1))]
+        heights = source[2] + (receiver[2] - source[2]) * travelled / max(travelled[-1], 1e-9)
+        points = np.column_stack([plan, heights])
+        points[1:-1, 2] = np.minimum(points[1:-1, 2], [door.height for door in chain])
+        legs = np.diff(points, axis=0)
+        legs /= np.maximum(np.linalg.norm(legs, axis=1, keepdims=True), 1e-12)
+        along = 0 if chain[-1].axis == 0 else 1
+        low, high = room.bounds[1 - along], room.bounds[3 - along]
+        line = chain[-1].center[1 - along]
+        wall = 2 * (1 - along) + int(abs(line - low) > abs(line - high))
+        pre = float(np.linalg.norm(np.diff(points[:-1], axis=0), axis=1).sum())
+        loss = DIFFRACTION_DB_PER_DEGREE * float(_bend_degrees(legs[:-2], legs[1:-1]).sum())
+        return _Emitter(points[-2], pre, loss, wall, legs[-2])
+
+    @staticmethod
+    def _arrivals(emitter: _Emitter, receiver: np.ndarray, room: RoomAcoustics) -> tuple:
+        """Early arrivals of one emitter: directions (n, 3) from the ear, delays (n,) s, amplitudes (n,);
+        then the emitter's hand-over distance and the tail level that continues its images."""
+        images = room.image_sign * (emitter.position - room.origin) + room.image_offset
+        towards = images - (receiver - room.origin)
+        distance = np.maximum(np.linalg.norm(towards, axis=1), MIN_DISTANCE)
+        beyond = room.image_order > room.max_order
+        rendered = ~beyond & room.wall_keep[:, emitter.wall] if emitter.wall >= 0 else ~beyond
+        first = distance[rendered].min()
+        handover = min(max(room.handover_distance, first + EARLY_SPAN), distance[beyond].min())
+        chosen = rendered & (distance < handover)
+        distance, directions = distance[chosen], towards[chosen] / distance[chosen, None]
+        loss_db = np.full(len(distance), emitter.loss_db)
+        if emitter.incoming is not None:  # each image leaves the opening in its own direction
+            departure = -directions * room.image_sign[chosen]
+            loss_db += DIFFRACTION_DB_PER_DEGREE * _bend_degrees(emitter.incoming, departure)
+        path = emitter.pre_distance + distance
+        amplitude = room.image_damping[chosen] * 10 ** (-loss_db / 20) / path
+        # The tail carries on at the level of the images just before the hand-over (the first
+        # arrival excluded), so diffraction, half-space radiation and long rooms need no extra model.
+        matched = distance > max(handover - MATCH_DISTANCE, first + 0.5)
+        span = np.linspace(max(handover - MATCH_DISTANCE, first + 0.5), handover, 9)
+        expected = scipy.integrate.trapezoid(_unit_tail_energy(span, emitter.pre_distance, room), span)
+        tail_gain = float((amplitude[matched] ** 2).sum() / expected) if expected > 0 else 0.0
+        fade = np.clip((distance - handover) / CROSSFADE_DISTANCE + 1.0, 0.0, 1.0)
+        return directions, path / SPEED_OF_SOUND, amplitude * np.cos(np.pi / 2 * fade), handover, tail_gain
+
+    def _tail(self, emitters: list[_Emitter], handovers: list[float], gains: list[float], room: RoomAcoustics,
+              key: tuple) -> np.ndarray:
+        """(2, RIR_LENGTH) late reverberation: scene-fixed noise under the statistical energy envelope,
+        each emitter's share faded in over its hand-over."""
+        weight = np.zeros(RIR_LENGTH)
+        for emitter, handover, gain in zip(emitters, handovers, gains, strict=True):
+            fade_from = emitter.pre_distance + handover - CROSSFADE_DISTANCE
+            begin, end = np.searchsorted(_TRAVELLED, [fade_from, fade_from + CROSSFADE_DISTANCE])
+            ramp = np.ones(RIR_LENGTH - begin)
+            rising = (_TRAVELLED[begin:end] - fade_from) / CROSSFADE_DISTANCE
+            ramp[: end - begin] = np.sin(np.pi / 2 * rising) ** 2
+            energy = _unit_tail_energy(_TRAVELLED[begin:] - emitter.pre_distance, emitter.pre_distance, room)
+            weight[begin:] += gain * energy * ramp * (SPEED_OF_SOUND / SAMPLE_RATE)
+        start = zlib.crc32(repr(key).encode()) % RIR_LENGTH
+        return self._noise[:, start : start + RIR_LENGTH] * np.sqrt(weight)
+
+    def rir(self, source_xyz: object, node: int, heading: int) -> np.ndarray:
+        """Binaural RIR (2, RIR_LENGTH) float32 at 16 kHz, left ear in row 0; read-only, LRU-cached.
+
+        ``source_xyz`` is the emitting point in metres (rounded to 1 mm); the ears are ``EAR_HEIGHT``
+        above ``node``, facing ``heading`` (0 +x, 1 +y, 2 -x, 3 -y).
+        """
+        source, source_room, node, heading = self._checked(source_xyz, node, heading)
+        key = (*np.round(source * 1000).astype(int).tolist(), node, heading)
+        if key in self._recent:
+            self._recent.move_to_end(key)
+            return self._recent[key]
+        receiver = self.scene.node_positions[node] + np.array([0.0, 0.0, EAR_HEIGHT])
+        listener = int(self.scene.node_room[node])
+        room = self.rooms[self._room_index[listener]]
+        emitters = self._emitters(source, source_room, receiver, listener)
+        arrivals = [self._arrivals(emitter, receiver, room) for emitter in emitters]
+        response = np.zeros((2, RIR_LENGTH))
+        if arrivals:
+            columns = list(zip(*arrivals, strict=True))
+            directions, delays, amplitude = (np.concatenate(column) for column in columns[:3])
+            audible = delays < (RIR_LENGTH - _EARLY_MARGIN) / SAMPLE_RATE
+            response += early_response(directions[audible], delays[audible], amplitude[audible], heading)
+            response += self._tail(emitters, list(columns[3]), list(columns[4]), room, key)
+        result = response.astype(np.float32)
+        result.flags.writeable = False
+        self._recent[key] = result
+        if len(self._recent) > RIR_CACHE_SIZE:
+            self._recent.popitem(last=False)
+        return result
+
+
+_BY_SCENE: OrderedDict[str, SceneAcoustics] = OrderedDict()
+_SCENES_KEPT = 4
+
+
+def binaural_rir(scene: Scene, source_xyz: object, receiver_node: int, heading: int) -> np.ndarray:
+    """Binaural RIR (2, RIR_LENGTH) float32, left ear first, at ``receiver_node`` facing ``heading``.
+
+    Keeps one :class:`SceneAcoustics` per scene id (for the last few scenes) in memory.
+    """
+    acoustics = _BY_SCENE.get(scene.scene_id)
+    if acoustics is None or acoustics.scene is not scene:
+        acoustics = _BY_SCENE[scene.scene_id] = SceneAcoustics(scene)
+        if len(_BY_SCENE) > _SCENES_KEPT:
+            _BY_SCENE.popitem(last=False)
+    _BY_SCENE.move_to_end(scene.scene_id)
+    return acoustics.rir(source_xyz, receiver_node, heading)
