@@ -37,3 +37,55 @@ def scenes(preset: str = typer.Option("cpu", "--preset", help="Scene preset."),
     table.add_row("cache (MB)", f"{r['cache_mb']:.1f}")
     table.add_row("nodes", f"{r['nodes']:.0f}")
     console.print(table)
+
+
+@app.command()
+def audio(envs: int = typer.Option(16, "--envs", help="Envs in the batch."),
+          repeats: int = typer.Option(20, "--repeats", help="Timed steps per path."),
+          scenes: int = typer.Option(2, "--scenes", help="cpu test scenes for the acoustic precompute figures.")
+          ) -> None:
+    """A sounding step's audio vs SoundSpaces' recipe; acoustic precompute seconds and cache MB per scene."""
+    import os
+    import time
+
+    from savibench.bench.audio_bench import run_audio_bench
+    from savibench.sim.acoustics import SceneAcoustics
+    from savibench.sim.scene import load_scene
+
+    _single_thread()
+    with console.status("timing audio paths"):
+        r = run_audio_bench(num_envs=envs, repeats=repeats)
+    table = Table("figure", "value", title=f"sounding step audio, {envs} envs, 1 core (reference: {r['reference']})")
+    table.add_row("reference ms/step (batch)", f"{r['reference_ms']:.2f}")
+    for case in ("miss", "typical", "hit"):
+        table.add_row(f"savibench {case} ms/step", f"{r[f'savibench_{case}_ms']:.2f}  ({r[f'speedup_{case}']:.2f}x)")
+    table.add_row("max relative error", f"{r['max_relative_error']:.2g} (matches: {r['matches_reference']})")
+    seconds, sizes = [], []
+    for index in range(scenes):
+        scene = load_scene("test", index, "cpu")
+        start = time.perf_counter()
+        acoustics = SceneAcoustics(scene)
+        path = acoustics.save()
+        seconds.append(time.perf_counter() - start)
+        sizes.append(os.path.getsize(path) / 1e6)
+    table.add_row("acoustic precompute s/scene (median)", f"{sorted(seconds)[len(seconds) // 2]:.2f}")
+    table.add_row("acoustic cache MB/scene (median)", f"{sorted(sizes)[len(sizes) // 2]:.2f}")
+    console.print(table)
+
+
+@app.command()
+def env(envs: int = typer.Option(64, "--envs", help="Episodes in the vector env."),
+        seconds: float = typer.Option(3.0, "--seconds", help="Seconds per timed case.")) -> None:
+    """Steps/s with random actions: single vs vector env, unheard mix vs all steps sounding; peak memory."""
+    from savibench.bench.env_bench import run_env_bench
+
+    _single_thread()
+    with console.status("timing env steps (builds test scenes on first use)"):
+        r = run_env_bench(num_envs=envs, seconds_per_case=seconds)
+    table = Table("case", "steps/s", title=f"env stepping, random actions, 1 core, vector env of {envs}")
+    for key in ("single_mix", "vector_mix", "single_sounding", "vector_sounding"):
+        table.add_row(key.replace("_", " "), f"{r[key]:,.0f}")
+    table.add_row("peak memory (MB)", f"{r['peak_memory_mb']:,.0f}")
+    console.print(table)
+    for mix, top in r["top"].items():
+        console.print(f"where the vector {mix} time goes: " + ", ".join(f"{name} {share:.0%}" for name, share in top))

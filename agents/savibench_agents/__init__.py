@@ -1,0 +1,1 @@
+"""savibench's reference agents, registered as plugins in the ``savibench.agents`` entry-point group."""

@@ -1,0 +1,96 @@
+"""The Agent protocol and plugin discovery (entry-point group ``savibench.agents``).
+
+An agent is a class registered under the entry-point group ``savibench.agents``. Finding plugins
+(reading entry points) is separate from loading them (importing): ``savibench agents list`` shows
+every plugin even when one is broken, and a broken one is reported once as
+``failed to load agent NAME from DIST: reason`` while the others keep working.
+
+The protocol, batched over the envs of one evaluation::
+
+    class MyAgent:
+        name = "my-agent"                      # the entry-point name users type
+        version = "1.0"
+        observation_keys = ("rgb", "spectrogram")   # what it reads from observations
+        privileged_keys = ()                   # keys of info["privileged"] it needs (declared, shown)
+        trains = False                         # whether `savibench train` can train it
+        default_checkpoint = None              # path of a shipped checkpoint, or None
+
+        def __init__(self, checkpoint: str | None = None): ...
+        def begin_episode(self, env_index: int, seed: int) -> None:
+            '''A new episode starts in slot env_index; seed it and clear its memory.'''
+        def act(self, env_indices: list[int], observations: dict[str, np.ndarray],
+                privileged: list[dict]) -> np.ndarray:
+            '''One action (0 STOP, 1 FORWARD, 2 LEFT, 3 RIGHT) for each listed env slot.
+
+            ``observations`` are batched in the order of ``env_indices`` (B, ...); ``privileged``
+            holds, per slot, only the declared keys of info["privileged"].'''
+
+and, in the plugin's ``pyproject.toml``::
+
+    [project.entry-points."savibench.agents"]
+    my-agent = "my_package.agent:MyAgent"
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+from importlib.metadata import EntryPoint, entry_points
+
+from savibench.errors import SavibenchError
+
+GROUP = "savibench.agents"
+REQUIRED_ATTRIBUTES = ("name", "version", "observation_keys", "privileged_keys")
+REQUIRED_METHODS = ("begin_episode", "act")
+
+
+@dataclass(frozen=True)
+class AgentPlugin:
+    """A plugin as found (not yet loaded): entry-point name, distribution and its version."""
+
+    name: str
+    distribution: str
+    distribution_version: str
+    entry_point: EntryPoint
+
+    def load(self) -> type:
+        """Import the agent class and check it satisfies the protocol."""
+        try:
+            cls = self.entry_point.load()
+        except Exception as exc:  # a plugin's import can fail in any way; report it, don't crash
+            raise SavibenchError(self.failure(f"{type(exc).__name__}: {exc}")) from None
+        missing = [a for a in REQUIRED_ATTRIBUTES if not hasattr(cls, a)]
+        missing += [m for m in REQUIRED_METHODS if not callable(getattr(cls, m, None))]
+        if missing:
+            raise SavibenchError(self.failure(f"does not satisfy the Agent protocol (missing {', '.join(missing)})"))
+        return cls
+
+    def failure(self, reason: str) -> str:
+        """The one-line report for a plugin that failed to load."""
+        return f"failed to load agent {self.name} from {self.distribution}: {reason}"
+
+
+def find_agents() -> dict[str, AgentPlugin]:
+    """Every registered agent plugin, by name, without importing any of them."""
+    found = {}
+    for ep in entry_points(group=GROUP):
+        dist = ep.dist
+        found[ep.name] = AgentPlugin(ep.name, dist.name if dist else "?", dist.version if dist else "?", ep)
+    return dict(sorted(found.items()))
+
+
+def get_plugin(name: str) -> AgentPlugin:
+    """The plugin called ``name``, with a "did you mean" error otherwise."""
+    plugins = find_agents()
+    if name not in plugins:
+        close = difflib.get_close_matches(name, list(plugins), n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        shown = ", ".join(plugins) or "none installed (pip install -e agents)"
+        raise SavibenchError(f"unknown agent {name!r}.{hint} Installed agents: {shown}.")
+    return plugins[name]
+
+
+def load_agent(name: str, checkpoint: str | None = None):
+    """Instantiate agent ``name``; ``checkpoint`` None means its shipped checkpoint, if any."""
+    cls = get_plugin(name).load()
+    return cls(checkpoint=checkpoint)

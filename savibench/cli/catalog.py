@@ -1,0 +1,99 @@
+"""``savibench tasks``, ``savibench episodes`` and ``savibench agents``: what there is to run."""
+
+from __future__ import annotations
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from savibench.errors import SavibenchError
+
+console = Console()
+tasks_app = typer.Typer(help="List and show task files.", no_args_is_help=True)
+episodes_app = typer.Typer(help="Generate and inspect episode datasets.", no_args_is_help=True)
+agents_app = typer.Typer(help="List installed agent plugins.", no_args_is_help=True)
+
+
+@tasks_app.command("list")
+def list_tasks() -> None:
+    """List the task files."""
+    from savibench.tasks import load_task, task_names
+
+    table = Table("task", "scenes", "sounds", "distractors", "episodes", "observations", "description")
+    for name in task_names():
+        t = load_task(name)
+        table.add_row(t.name, t.scene_split, t.sound_split, t.distractors, str(t.episodes), ", ".join(t.observations),
+                      t.description)
+    console.print(table)
+
+
+@tasks_app.command("show")
+def show_task(name: str = typer.Argument(..., help="Task name or path to a TOML file.")) -> None:
+    """Show one task's settings."""
+    from savibench.tasks import load_task
+
+    t = load_task(name)
+    table = Table("key", "value", title=f"task {t.name} ({t.path})")
+    for key, value in vars(t).items():
+        table.add_row(key, ", ".join(value) if isinstance(value, tuple) else str(value))
+    console.print(table)
+
+
+@episodes_app.command("generate")
+def generate(split: str = typer.Option("test", "--split", help="train, val or test."),
+             preset: str = typer.Option("cpu", "--preset", help="Scene preset."),
+             count: int = typer.Option(None, "--count", help="Episodes (default: the split's official count)."),
+             seed: int = typer.Option(0, "--seed", help="Generator seed."),
+             distractors: str = typer.Option("none", "--distractors",
+                                             help="Distractor set: none, train, val or test."),
+             sound_bank: str = typer.Option(None, "--sound-bank", help="Your own sound bank (SoundSpaces layout).")
+             ) -> None:
+    """Generate an episode dataset and write it in habitat's layout ({split}/{split}.json.gz)."""
+    from savibench.cli.scenes import progress
+    from savibench.episodes import EPISODE_COUNTS, episodes_path, generate_episodes, save_episodes
+    from savibench.sim.presets import SPLIT_SIZES, check_split, get_preset
+    from savibench.sim.scene import build_scenes
+
+    check_split(split)
+    get_preset(preset)
+    names = None
+    if distractors != "none":
+        from savibench.sim.sounds import load_sound_bank
+
+        names = load_sound_bank(sound_bank).distractor_names(check_split(distractors))
+    total = count or EPISODE_COUNTS[preset][split]
+    variant = f"distractor-{distractors}" if names else "plain"
+    with progress() as bar:
+        task = bar.add_task(f"scenes of {preset} {split}", total=SPLIT_SIZES[split])
+        build_scenes(split, preset, on_done=lambda _: bar.advance(task))
+        gen = bar.add_task("episodes per scene", total=SPLIT_SIZES[split])
+        episodes, meta = generate_episodes(split, preset, total, seed, names, variant,
+                                           on_scene=lambda _: bar.advance(gen))
+    path = episodes_path(preset, split, f"{variant}-{total}")
+    if seed != 0:
+        path = path.with_name(f"{split}-seed{seed}.json.gz")
+    save_episodes(path, episodes, meta)
+    console.print(f"wrote {len(episodes)} episodes to {path}")
+
+
+@agents_app.command("list")
+def list_agents() -> None:
+    """Installed agents: name, distribution, version, observations, privileged keys, checkpoint."""
+    from savibench.agents import find_agents
+
+    table = Table("agent", "distribution", "version", "observations", "privileged", "trains", "checkpoint")
+    failures = []
+    for name, plugin in find_agents().items():
+        try:
+            cls = plugin.load()
+        except SavibenchError as exc:
+            failures.append(str(exc))
+            table.add_row(name, plugin.distribution, plugin.distribution_version, "-", "-", "-", "[red]failed[/]")
+            continue
+        table.add_row(name, plugin.distribution, f"{plugin.distribution_version} (agent {cls.version})",
+                      ", ".join(cls.observation_keys) or "-", ", ".join(cls.privileged_keys) or "-",
+                      "yes" if getattr(cls, "trains", False) else "no",
+                      "shipped" if getattr(cls, "default_checkpoint", None) else "-")
+    console.print(table)
+    for line in failures:
+        console.print(f"[red]{line}[/]", highlight=False)

@@ -1,0 +1,86 @@
+"""``savibench eval``: one evaluation loop for every agent, with a results file."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.markup import escape
+from rich.table import Table
+
+console = Console()
+
+
+def results_table(results: dict) -> Table:
+    """The headline metrics of a results dict with their 95% intervals."""
+    flags = []
+    if results["perfect_stopping"]:
+        flags.append("perfect stopping")
+    if results["privileged_keys"]:
+        flags.append("privileged: " + ", ".join(results["privileged_keys"]))
+    title = (f"{results['agent']['name']} {results['agent']['version']} on {results['task']} "
+             f"({results['split']}, {results['preset']}, {len(results['episodes'])} episodes, seed {results['seed']})"
+             + (escape(f" [{'; '.join(flags)}]") if flags else ""))
+    table = Table("metric", "mean", "95% CI (scene-clustered bootstrap)", title=title)
+    for key, label, scale, unit in (("success", "Success", 100, "%"), ("spl", "SPL", 100, "%"),
+                                    ("sna", "SNA", 100, "%"), ("dtg", "DTG", 1, " m"), ("sws", "SWS", 100, "%")):
+        agg = results["aggregate"][key]
+        table.add_row(label, f"{agg['mean'] * scale:.1f}{unit}",
+                      f"[{agg['ci_low'] * scale:.1f}, {agg['ci_high'] * scale:.1f}]{unit}")
+    dataset, sim = results["dataset"], results["simulator"]
+    table.caption = (f"dataset {dataset['episodes_hash']}, sounds {dataset['sound_bank_hash']}, "
+                     f"simulator {sim['generator_version']}/{sim['acoustics_version']}")
+    return table
+
+
+def eval_command(
+    task: str = typer.Option("unheard", "--task", help="Task name (see `savibench tasks list`) or TOML path."),
+    agent: str = typer.Option(..., "--agent", help="Agent plugin name (see `savibench agents list`)."),
+    checkpoint: str = typer.Option(None, "--checkpoint", help="Checkpoint file (default: the agent's shipped one)."),
+    episodes: int = typer.Option(None, "--episodes", help="Evaluate only the first N episodes of the task."),
+    seed: int = typer.Option(0, "--seed", help="Evaluation seed (per-episode agent seeds derive from it)."),
+    perfect_stopping: bool = typer.Option(False, "--perfect-stopping",
+                                          help="Issue STOP for the agent on a goal view point (privileged)."),
+    out: Path = typer.Option(None, "--out", help="Results file (JSON); an interrupted run resumes from it."),
+    envs: int = typer.Option(16, "--envs", help="Episodes stepped together."),
+    sound_bank: str = typer.Option(None, "--sound-bank", help="Your own sound bank (SoundSpaces layout)."),
+    distributed: bool = typer.Option(False, "--distributed", help="Shard episodes over torch.distributed ranks "
+                                     "(launch with torchrun; gloo)."),
+) -> None:
+    """Evaluate an agent on a task: progress, a metrics table with 95% intervals and a results file."""
+    from savibench.evaluate import EvalConfig, evaluate
+
+    rank, world = 0, 1
+    if distributed:
+        import torch.distributed as dist
+
+        dist.init_process_group("gloo")
+        rank, world = dist.get_rank(), dist.get_world_size()
+    config = EvalConfig(task=task, agent=agent, checkpoint=checkpoint, num_episodes=episodes, seed=seed,
+                        perfect_stopping=perfect_stopping, num_envs=envs, sound_bank=sound_bank)
+    out = out or Path(f"results-{agent}-{Path(task).stem}.json")
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]}"),
+               TextColumn("success {task.fields[success]}"), TimeElapsedColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=console, disable=rank != 0 or bool(os.environ.get("SAVIBENCH_NO_PROGRESS"))) as bar:
+        handle = bar.add_task(f"{agent} on {task}", total=None, rate="", success="-")
+        seen = {"n": 0, "success": 0.0}
+
+        def on_progress(record: dict) -> None:
+            seen["n"] += 1
+            seen["success"] += record["success"]
+            elapsed = bar.tasks[0].elapsed or 1e-9
+            bar.update(handle, advance=1, rate=f"{seen['n'] / elapsed:.1f} ep/s",
+                       success=f"{seen['success'] / seen['n']:.1%}")
+
+        results = evaluate(config, out, on_progress, rank, world,
+                           on_start=lambda n: bar.update(handle, total=n))
+    if rank == 0:
+        console.print(results_table(results))
+        console.print(f"results written to {out}")
+    if distributed:
+        import torch.distributed as dist
+
+        dist.destroy_process_group()

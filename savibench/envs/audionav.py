@@ -1,0 +1,97 @@
+"""``savibench/SemanticAudioNav-v0``: the semantic audio-visual navigation task as a gymnasium env.
+
+## Description
+An agent starts in an unseen home and hears a sound emitted by one object instance (a toilet
+flushing, a fireplace crackling) for ``duration`` seconds. It must walk to that instance and STOP
+within 1 m of it, usually after the sound has ended.
+
+## Action space
+``Discrete(4)``: 0 STOP, 1 MOVE_FORWARD (1 m), 2 TURN_LEFT (90°), 3 TURN_RIGHT (90°).
+
+## Observation space
+Dict: ``rgb`` (64, 64, 3) uint8, ``depth`` (64, 64, 1) float32 in [0, 1] over 0-10 m,
+``spectrogram`` (65, 26, 2) float32 (left ear in channel 0; zeros once the sound has ended),
+``pose`` (4,) = [forward m, rightward m, heading rad (left positive), step count] relative to the
+start pose, and ``category`` (21,) one-hot of the target only where the task gives it.
+
+## Rewards
++10 on success, plus the decrease in geodesic distance to the nearest goal view point, minus 0.01
+per step. (The official code pays the bonus only on the goal node; here any view point counts, as
+in the paper's success metric.)
+
+## Episode end
+Terminated on STOP (a success if the agent stands on a view point of the goal instance; another
+instance of the category is a failure). Truncated after ``max_steps`` (500) steps.
+
+## Privileged information
+``info["privileged"]`` holds what an honest agent must not see: goal position and category, the
+geodesic distance, whether the sound is on, whether the agent is on a view point. When an
+episode ends, ``info["metrics"]`` holds its Success, SPL, SNA, DTG, SWS.
+
+## Usage
+>>> import gymnasium, savibench.envs                              # doctest: +SKIP
+>>> env = gymnasium.make("savibench/SemanticAudioNav-v0", task="unheard")  # doctest: +SKIP
+>>> obs, info = env.reset(seed=0, options={"episode_id": "cpu-test-00-00000"})  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from savibench.envs.core import NavigationBatch
+from savibench.envs.runtime import TaskRuntime
+from savibench.envs.spaces import ACTION_SPACE, observation_space
+from savibench.errors import SavibenchError
+
+
+def make_batch(runtime: TaskRuntime, num_envs: int) -> NavigationBatch:
+    """A :class:`NavigationBatch` of ``num_envs`` episodes drawing on ``runtime``."""
+    return NavigationBatch(num_envs, runtime.scene, runtime.audio, runtime.clip_ids, runtime.task.max_steps,
+                           runtime.task.observations)
+
+
+class SemanticAudioNavEnv(gym.Env):
+    """One episode at a time of a savibench task (see the module docstring)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(self, task: str = "unheard", split: str | None = None, sound_bank: str | None = None,
+                 runtime: TaskRuntime | None = None, render_mode: str | None = None, episode_count: int | None = None):
+        self.runtime = runtime or TaskRuntime(task, split, sound_bank=sound_bank, episode_count=episode_count)
+        self.batch = make_batch(self.runtime, 1)
+        self.action_space = ACTION_SPACE
+        self.observation_space = observation_space(self.runtime.task.observations,
+                                                   max_steps=self.runtime.task.max_steps)
+        if render_mode not in (None, "rgb_array"):
+            raise SavibenchError(f"render_mode {render_mode!r} is not supported; use 'rgb_array' or None.")
+        self.render_mode = render_mode
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode: ``options["episode_id"]`` names one, else one is drawn with the env's rng."""
+        super().reset(seed=seed)
+        options = options or {}
+        if "episode_id" in options:
+            episode = self.runtime.episode(options["episode_id"])
+        else:
+            episode = self.runtime.episodes[int(self.np_random.integers(len(self.runtime.episodes)))]
+        self.batch.reset_env(0, episode)
+        return self._obs(), self.batch.info(0)
+
+    def step(self, action):
+        """Take one action; returns (obs, reward, terminated, truncated, info)."""
+        if not self.action_space.contains(np.int64(action) if np.isscalar(action) else action):
+            raise SavibenchError(f"action {action!r} is out of range; allowed: 0 STOP, 1 MOVE_FORWARD, "
+                                 "2 TURN_LEFT, 3 TURN_RIGHT.")
+        rewards, terminated, truncated, infos = self.batch.step(np.array([action]))
+        return self._obs(), float(rewards[0]), bool(terminated[0]), bool(truncated[0]), infos[0]
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        return {k: v[0] for k, v in self.batch.observations([0]).items()}
+
+    def render(self):
+        """The agent's current RGB view (rgb_array mode)."""
+        if self.render_mode == "rgb_array":
+            s = self.batch.states[0]
+            return s.scene.render(s.node, s.heading)[0]
+        return None

@@ -1,0 +1,200 @@
+"""The task's state machine for a batch of episodes, shared by the single and the vector env.
+
+One place computes what every env step means: the move, the observations, the reward, termination,
+truncation, the privileged facts and the episode's metrics. :class:`NavigationBatch` holds the
+state of B episodes in numpy arrays; the gymnasium, vector and PettingZoo envs are thin wrappers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from savibench.episodes import Episode
+from savibench.errors import SavibenchError
+from savibench.metrics import EpisodeOutcome, episode_metrics
+from savibench.planning import geodesic_action
+from savibench.sim.audio import SPECTROGRAM_SHAPE, AudioRenderer, SoundSource
+from savibench.sim.scene import Scene
+from savibench.sim.semantics import CATEGORIES, CATEGORY_INDEX
+from savibench.sim.types import HEADING_VECTORS
+
+STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
+ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
+SUCCESS_REWARD = 10.0
+SLACK_REWARD = -0.01
+DISTANCE_REWARD_SCALE = 1.0
+DISTRACTOR_HEIGHT = 1.0  # m above the distractor's node
+
+
+@dataclass
+class EpisodeState:
+    """Mutable state of one running episode."""
+
+    episode: Episode
+    scene: Scene
+    goal_distance: np.ndarray  # (N,) geodesic to the nearest goal view point, per node
+    node: int
+    heading: int
+    steps: int = 0
+    path_length: float = 0.0
+    actions: list[int] = field(default_factory=list)
+    done: bool = False
+    success: bool = False
+
+
+class NavigationBatch:
+    """B episodes stepped together. ``load_scene(scene_id)`` and ``clip(sound_id, kind)`` are injected."""
+
+    def __init__(self, num_envs: int, load_scene, audio: AudioRenderer, clip_ids, max_steps: int,
+                 observation_keys: tuple[str, ...]):
+        self.num_envs = num_envs
+        self.load_scene = load_scene
+        self.audio = audio
+        self.clip_ids = clip_ids  # (episode) -> (target clip id, distractor clip id or None)
+        self.max_steps = max_steps
+        self.observation_keys = observation_keys
+        self.states: list[EpisodeState | None] = [None] * num_envs
+
+    # --- episode control -------------------------------------------------------------------
+    def reset_env(self, i: int, episode: Episode) -> None:
+        """Start ``episode`` in env ``i``."""
+        scene = self.load_scene(episode.scene_id)
+        if not 0 <= episode.start_node < scene.num_nodes:
+            raise SavibenchError(f"episode {episode.episode_id}: start node {episode.start_node} is not in "
+                                 f"scene {scene.scene_id} (0..{scene.num_nodes - 1}); the episode file is stale.")
+        distance = scene.distances[:, list(episode.view_points)].min(axis=1)
+        self.states[i] = EpisodeState(episode, scene, distance, episode.start_node, episode.start_heading)
+
+    def step(self, actions: np.ndarray, envs: list[int] | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+        """Apply one action per env (all envs, or those listed in ``envs``, in that order).
+
+        Returns rewards, terminated, truncated and per-env infos, aligned with the actions.
+        """
+        envs = list(range(self.num_envs)) if envs is None else list(envs)
+        actions = np.asarray(actions).reshape(-1)
+        if actions.shape[0] != len(envs):
+            raise SavibenchError(f"got {actions.shape[0]} actions for {len(envs)} envs.")
+        rewards = np.zeros(len(envs), dtype=np.float32)
+        terminated = np.zeros(len(envs), dtype=bool)
+        truncated = np.zeros(len(envs), dtype=bool)
+        infos = []
+        for k, (i, action) in enumerate(zip(envs, actions, strict=True)):
+            s = self.states[i]
+            if s is None or s.done:
+                raise SavibenchError(f"env {i} has no running episode; reset it before stepping.")
+            rewards[k], terminated[k], truncated[k] = self._step_one(s, int(action))
+            infos.append(self.info(i))
+        return rewards, terminated, truncated, infos
+
+    def _step_one(self, s: EpisodeState, action: int) -> tuple[float, bool, bool]:
+        if action not in (STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT):
+            raise SavibenchError(f"action {action!r} is out of range; allowed: 0 STOP, 1 MOVE_FORWARD, "
+                                 "2 TURN_LEFT, 3 TURN_RIGHT.")
+        before = float(s.goal_distance[s.node])
+        s.actions.append(action)
+        s.steps += 1
+        if action == MOVE_FORWARD:
+            target = s.scene.forward(s.node, s.heading)
+            s.path_length += float(target != s.node)
+            s.node = target
+        elif action == TURN_LEFT:
+            s.heading = (s.heading + 1) % 4
+        elif action == TURN_RIGHT:
+            s.heading = (s.heading - 1) % 4
+        reward = SLACK_REWARD + DISTANCE_REWARD_SCALE * (before - float(s.goal_distance[s.node]))
+        terminated = action == STOP
+        if terminated:
+            s.success = s.node in s.episode.view_points
+            reward += SUCCESS_REWARD * s.success
+        truncated = not terminated and s.steps >= self.max_steps
+        s.done = terminated or truncated
+        return reward, terminated, truncated
+
+    # --- observations ------------------------------------------------------------------------
+    def sound_on(self, s: EpisodeState) -> bool:
+        """Whether the target still sounds: silent once the step count exceeds the duration."""
+        return s.steps <= s.episode.duration
+
+    def observations(self, envs: list[int] | None = None) -> dict[str, np.ndarray]:
+        """Batched observations of the given envs (all by default), in the task's keys."""
+        envs = list(range(self.num_envs)) if envs is None else envs
+        states = [self.states[i] for i in envs]
+        obs: dict[str, np.ndarray] = {}
+        if "rgb" in self.observation_keys or "depth" in self.observation_keys:
+            views = [s.scene.render(s.node, s.heading) for s in states]
+            if "rgb" in self.observation_keys:
+                obs["rgb"] = np.stack([v[0] for v in views])
+            if "depth" in self.observation_keys:
+                obs["depth"] = np.stack([v[1] for v in views])
+        if "spectrogram" in self.observation_keys:
+            obs["spectrogram"] = self._spectrograms(states)
+        if "pose" in self.observation_keys:
+            obs["pose"] = np.stack([self._pose(s) for s in states])
+        if "category" in self.observation_keys:
+            onehot = np.zeros((len(states), len(CATEGORIES)), dtype=np.float32)
+            onehot[np.arange(len(states)), [CATEGORY_INDEX[s.episode.object_category] for s in states]] = 1.0
+            obs["category"] = onehot
+        return obs
+
+    def _sources(self, s: EpisodeState) -> list[SoundSource]:
+        if not self.sound_on(s):
+            return []
+        target, distractor = self.clip_ids(s.episode)
+        window = s.episode.offset + s.steps
+        sources = [SoundSource(target, window % self.audio.n_windows(target),
+                               (s.scene.scene_id, tuple(s.episode.goal_position), s.node, s.heading))]
+        if distractor is not None:
+            node = s.episode.distractor_position_index
+            x, y, _ = s.scene.node_positions[node]
+            sources.append(SoundSource(distractor, window % self.audio.n_windows(distractor),
+                                       (s.scene.scene_id, (float(x), float(y), DISTRACTOR_HEIGHT), s.node, s.heading)))
+        return sources
+
+    def _spectrograms(self, states: list[EpisodeState]) -> np.ndarray:
+        out = np.zeros((len(states), *SPECTROGRAM_SHAPE), dtype=np.float32)
+        batch = [self._sources(s) for s in states]
+        sounding = [k for k, sources in enumerate(batch) if sources]
+        if sounding:
+            out[sounding] = self.audio.render([batch[k] for k in sounding])
+        return out
+
+    @staticmethod
+    def _pose(s: EpisodeState) -> np.ndarray:
+        """[forward, rightward, heading (rad, left positive), step count] relative to the start pose."""
+        start = s.scene.node_positions[s.episode.start_node]
+        delta = s.scene.node_positions[s.node] - start
+        f = HEADING_VECTORS[s.episode.start_heading]
+        right = np.array([f[1], -f[0], 0.0])
+        turn = ((s.heading - s.episode.start_heading + 2) % 4 - 2) * np.pi / 2
+        return np.array([delta @ f, delta @ right, turn, s.steps], dtype=np.float32)
+
+    # --- facts for evaluators and privileged agents --------------------------------------------
+    def info(self, i: int) -> dict:
+        """Per-env info: privileged facts, and the episode's metrics once it has ended."""
+        s = self.states[i]
+        e = s.episode
+        info = {"episode_id": e.episode_id, "scene_id": e.scene_id, "privileged": {
+            "goal_position": np.asarray(e.goal_position, dtype=np.float32),
+            "category": CATEGORY_INDEX[e.object_category],
+            "geodesic_distance": float(s.goal_distance[s.node]),
+            "sound_on": self.sound_on(s), "on_view_point": s.node in e.view_points,
+            "node": s.node, "heading": s.heading,
+            "oracle_action": geodesic_action(s.scene, s.goal_distance, s.node, s.heading),
+        }}
+        if s.done:
+            info["metrics"] = episode_metrics(self.outcome(i))
+            info["actions"] = list(s.actions)
+        return info
+
+    def outcome(self, i: int) -> EpisodeOutcome:
+        """The ended episode's facts for :mod:`savibench.metrics`."""
+        s = self.states[i]
+        return EpisodeOutcome(
+            episode_id=s.episode.episode_id, scene_id=s.episode.scene_id, success=bool(s.success),
+            geodesic_start=float(s.episode.geodesic_distance), path_length=s.path_length,
+            final_distance=float(s.goal_distance[s.node]), num_actions=len(s.actions),
+            optimal_actions=s.episode.num_action, steps=s.steps, sound_duration=float(s.episode.duration),
+            ended_silent=s.steps > s.episode.duration)

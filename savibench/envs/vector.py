@@ -1,0 +1,80 @@
+"""A batched ``gymnasium.vector.VectorEnv`` stepping N episodes in one process with numpy.
+
+It is the env's ``vector_entry_point``, so ``gymnasium.make_vec("savibench/SemanticAudioNav-v0",
+num_envs=N, vectorization_mode="vector_entry_point", task=...)`` returns it. Autoreset mode is
+SAME_STEP: when an episode ends, the returned observation is the next episode's first one and the
+ended episode's last observation and info are in ``infos["final_obs"]`` / ``infos["final_info"]``.
+For several cores wrap the single env in ``gymnasium.vector.AsyncVectorEnv``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from savibench.envs.audionav import make_batch
+from savibench.envs.runtime import TaskRuntime
+from savibench.envs.spaces import ACTION_SPACE, observation_space
+from savibench.errors import SavibenchError
+
+
+class BatchedAudioNavEnv(VectorEnv):
+    """N episodes of one task stepped together; episodes are drawn with the env's seeded rng."""
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 8, task: str = "unheard", split: str | None = None,
+                 sound_bank: str | None = None, runtime: TaskRuntime | None = None,
+                 episode_count: int | None = None, **_ignored):
+        if num_envs < 1:
+            raise SavibenchError(f"num_envs must be at least 1, got {num_envs}.")
+        self.runtime = runtime or TaskRuntime(task, split, sound_bank=sound_bank, episode_count=episode_count)
+        self.num_envs = num_envs
+        self.batch = make_batch(self.runtime, num_envs)
+        self.single_action_space = ACTION_SPACE
+        self.single_observation_space = observation_space(self.runtime.task.observations,
+                                                          max_steps=self.runtime.task.max_steps)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self._rng = np.random.default_rng()
+
+    def _draw(self, i: int) -> None:
+        episodes = self.runtime.episodes
+        self.batch.reset_env(i, episodes[int(self._rng.integers(len(episodes)))])
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start N episodes (``options["episode_ids"]`` names them, else drawn with the seeded rng)."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        ids = (options or {}).get("episode_ids")
+        if ids is not None and len(ids) != self.num_envs:
+            raise SavibenchError(f"options['episode_ids'] has {len(ids)} ids for {self.num_envs} envs.")
+        for i in range(self.num_envs):
+            if ids is not None:
+                self.batch.reset_env(i, self.runtime.episode(ids[i]))
+            else:
+                self._draw(i)
+        infos: dict = {}
+        for i in range(self.num_envs):
+            infos = self._add_info(infos, self.batch.info(i), i)
+        return self.batch.observations(), infos
+
+    def step(self, actions):
+        """Step all N episodes; ended ones restart at once (SAME_STEP autoreset)."""
+        actions = np.asarray(actions)
+        if actions.shape != (self.num_envs,) or not np.isin(actions, (0, 1, 2, 3)).all():
+            raise SavibenchError(f"actions must be {self.num_envs} integers in 0..3, got {actions.tolist()!r}.")
+        rewards, terminated, truncated, step_infos = self.batch.step(actions)
+        ended = np.nonzero(terminated | truncated)[0]
+        infos: dict = {}
+        if len(ended):
+            final_obs = self.batch.observations(list(ended))
+            for k, i in enumerate(ended):
+                infos = self._add_info(infos, {"final_obs": {key: v[k] for key, v in final_obs.items()},
+                                               "final_info": step_infos[i]}, i)
+                self._draw(int(i))
+                step_infos[i] = self.batch.info(int(i))
+        for i in range(self.num_envs):
+            infos = self._add_info(infos, step_infos[i], i)
+        return self.batch.observations(), rewards, terminated, truncated, infos

@@ -1,0 +1,213 @@
+"""The one evaluation loop every agent goes through, and the results file it writes.
+
+Episodes of the task run in a batch of env slots; each new episode is announced to the agent with
+a seed derived from (evaluation seed, episode id), so results do not depend on batching, sharding
+or resuming. The evaluator computes only the observations the agent declares. *Perfect stopping*
+(STOP issued for the agent on a goal view point, as the paper's Random and ObjectGoal rows use) is
+an evaluator option recorded in the results, never hidden inside an agent. A run writes its partial
+results atomically as it goes and resumes from them without repeating or losing episodes.
+"""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import os
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from savibench import __version__
+from savibench.agents import get_plugin
+from savibench.envs.audionav import make_batch
+from savibench.envs.core import STOP
+from savibench.envs.runtime import TaskRuntime
+from savibench.episodes import episodes_hash
+from savibench.errors import SavibenchError
+from savibench.metrics import aggregate, episode_metrics
+from savibench.results import SCHEMA_VERSION, load_results, save_results
+from savibench.sim.presets import GENERATOR_VERSION
+from savibench.sim.render import ray_backend
+
+_SAVE_EVERY_SECONDS = 5.0
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """What an evaluation run is: the keys that must match for a partial file to be resumed."""
+
+    task: str
+    agent: str
+    checkpoint: str | None = None
+    num_episodes: int | None = None
+    seed: int = 0
+    perfect_stopping: bool = False
+    num_envs: int = 16
+    sound_bank: str | None = None
+
+
+def episode_seed(seed: int, episode_id: str) -> int:
+    """The per-episode seed an agent gets: independent of batching, sharding and resuming."""
+    return int.from_bytes(hashlib.sha256(f"{seed}:{episode_id}".encode()).digest()[:4], "little")
+
+
+def _sha256(path: str | None) -> str | None:
+    if not path or not Path(path).is_file():
+        return None
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _header(config: EvalConfig, runtime: TaskRuntime, agent, plugin, episodes) -> dict:
+    checkpoint = config.checkpoint or getattr(agent, "default_checkpoint", None)
+    return {
+        "schema_version": SCHEMA_VERSION, "savibench_version": __version__,
+        "agent": {"name": plugin.name, "version": str(agent.version), "distribution": plugin.distribution,
+                  "distribution_version": plugin.distribution_version,
+                  "checkpoint": str(checkpoint) if checkpoint else None, "checkpoint_sha256": _sha256(checkpoint)},
+        "task": runtime.task.name, "task_file_sha256": _sha256(runtime.task.path),
+        "split": runtime.split, "preset": runtime.task.preset,
+        "dataset": {"episodes_hash": episodes_hash(episodes), "num_task_episodes": len(runtime.episodes),
+                    "sound_bank": runtime.bank.source, "sound_bank_hash": runtime.bank.content_hash},
+        "simulator": {"generator_version": GENERATOR_VERSION, "acoustics_version": _acoustics_version(),
+                      "ray_backend": ray_backend()},
+        "seed": config.seed, "perfect_stopping": config.perfect_stopping,
+        "privileged_keys": sorted(set(agent.privileged_keys) | ({"on_view_point"} if config.perfect_stopping
+                                                                 else set())),
+        "budget": {"training_steps": getattr(agent, "training_steps", None)},
+        "hardware": {"machine": platform.machine(), "processor": platform.processor() or platform.machine(),
+                     "cpus": os.cpu_count(), "python": platform.python_version()},
+    }
+
+
+def _acoustics_version() -> str:
+    from savibench.sim import acoustics
+
+    return str(getattr(acoustics, "ACOUSTICS_VERSION", "unknown"))
+
+
+def _resume(out: Path | None, header: dict) -> dict[str, dict]:
+    """Records already finished by an earlier run with the same configuration."""
+    if out is None or not out.exists():
+        return {}
+    old = load_results(out)
+    same = all(old.get(k) == header.get(k) for k in ("agent", "task", "split", "seed", "perfect_stopping",
+                                                       "dataset"))
+    if not same:
+        raise SavibenchError(f"{out} holds results of a different evaluation; choose another --out or delete it.")
+    return {r["episode_id"]: r for r in old["episodes"]}
+
+
+def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect_stopping: bool, num_envs: int,
+                 on_record: Callable[[dict], None]) -> None:
+    """Play ``episodes`` with ``agent`` in batches of ``num_envs`` slots; ``on_record`` gets each record."""
+    missing = [k for k in agent.observation_keys if k not in runtime.task.observations]
+    if missing:
+        raise SavibenchError(f"agent {agent.name!r} needs observation {missing[0]!r}, which task "
+                             f"{runtime.task.name!r} does not give ({', '.join(runtime.task.observations)}).")
+    batch = make_batch(runtime, num_envs)
+    batch.observation_keys = tuple(agent.observation_keys)
+    pending = list(episodes)[::-1]
+    active: list[int] = []
+    free = list(range(num_envs))[::-1]
+    while pending or active:
+        while pending and free:
+            slot, episode = free.pop(), pending.pop()
+            batch.reset_env(slot, episode)
+            agent.begin_episode(slot, episode_seed(seed, episode.episode_id))
+            active.append(slot)
+        observations = batch.observations(active)
+        infos = [batch.info(i)["privileged"] for i in active]
+        privileged = [{k: info[k] for k in agent.privileged_keys} for info in infos]
+        actions = np.asarray(agent.act(active, observations, privileged), dtype=np.int64).reshape(-1)
+        if perfect_stopping:
+            actions = np.where([info["on_view_point"] for info in infos], STOP, actions)
+        _, terminated, truncated, step_infos = batch.step(actions, active)
+        still = []
+        for slot, done, info in zip(active, terminated | truncated, step_infos, strict=True):
+            if not done:
+                still.append(slot)
+                continue
+            state = batch.states[slot]
+            on_record({"episode_id": state.episode.episode_id, "scene_id": state.episode.scene_id,
+                       "actions": info["actions"], **episode_metrics(batch.outcome(slot))})
+            free.append(slot)
+        active = still
+
+
+def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[[dict], None] | None = None,
+             rank: int = 0, world_size: int = 1, on_start: Callable[[int], None] | None = None) -> dict:
+    """Evaluate an agent on a task; returns the results dict (and writes it to ``out`` if given).
+
+    ``on_start(n)`` is told how many episodes this rank will report, ``on_progress(record)`` gets
+    each finished episode (resumed ones first). With ``world_size`` > 1 (torch.distributed
+    initialised), rank r plays episodes r, r + W, ... and rank 0 writes the merged file.
+    """
+    started = time.perf_counter()
+    plugin = get_plugin(config.agent)
+    agent = plugin.load()(checkpoint=config.checkpoint)
+    runtime = TaskRuntime(config.task, sound_bank=config.sound_bank)
+    episodes = runtime.episodes[: config.num_episodes] if config.num_episodes else runtime.episodes
+    header = _header(config, runtime, agent, plugin, episodes)
+    mine = episodes[rank::world_size]
+    part = out.with_name(f"{out.name}.rank{rank}") if out is not None and world_size > 1 else out
+    records = _resume(part, header)
+    order = {e.episode_id: k for k, e in enumerate(episodes)}
+    last_save = [time.perf_counter()]
+
+    def write(complete: bool) -> dict:
+        ordered = sorted(records.values(), key=lambda r: order[r["episode_id"]])
+        results = {**header, "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+                   "wall_seconds": round(time.perf_counter() - started, 2), "complete": complete,
+                   "aggregate": aggregate(ordered, seed=config.seed) if ordered else _empty_aggregate(),
+                   "episodes": ordered}
+        if part is not None:
+            save_results(part, results)
+        return results
+
+    def on_record(record: dict) -> None:
+        records[record["episode_id"]] = record
+        if on_progress:
+            on_progress(record)
+        if time.perf_counter() - last_save[0] > _SAVE_EVERY_SECONDS:
+            write(complete=False)
+            last_save[0] = time.perf_counter()
+
+    todo = [e for e in mine if e.episode_id not in records]
+    if on_start:
+        on_start(len(mine))
+    for record in list(records.values()):
+        if on_progress:
+            on_progress(record)
+    run_episodes(agent, runtime, todo, config.seed, config.perfect_stopping, config.num_envs, on_record)
+    results = write(complete=True)
+    if world_size > 1:
+        results = _merge_ranks(results, order, config, out, started, rank)
+    return results
+
+
+def _empty_aggregate() -> dict:
+    from savibench.metrics import EPISODE_METRICS
+
+    return {m: {"mean": float("nan"), "ci_low": float("nan"), "ci_high": float("nan")} for m in EPISODE_METRICS}
+
+
+def _merge_ranks(results: dict, order: dict, config: EvalConfig, out: Path | None, started: float, rank: int) -> dict:
+    """Gather every rank's records (torch.distributed) into one results dict, written by rank 0."""
+    import torch.distributed as dist
+
+    gathered: list = [None] * dist.get_world_size()
+    dist.all_gather_object(gathered, results["episodes"])
+    episodes = sorted((r for part in gathered for r in part), key=lambda r: order[r["episode_id"]])
+    merged = {**results, "episodes": episodes, "aggregate": aggregate(episodes, seed=config.seed),
+              "wall_seconds": round(time.perf_counter() - started, 2)}
+    if rank == 0 and out is not None:
+        save_results(out, merged)
+        out.with_name(f"{out.name}.rank{rank}").unlink(missing_ok=True)
+    dist.barrier()
+    if rank != 0 and out is not None:
+        out.with_name(f"{out.name}.rank{rank}").unlink(missing_ok=True)
+    return merged

@@ -1,0 +1,146 @@
+"""The gymnasium, vector and batch envs: API conformance, determinism, rewards, oracles, bad input."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import savibench.envs  # noqa: F401  (registers the env)
+from savibench.envs import ENV_ID
+from savibench.envs.audionav import SemanticAudioNavEnv, make_batch
+from savibench.envs.core import STOP
+from savibench.envs.runtime import TaskRuntime
+from savibench.episodes import fewest_actions
+from savibench.errors import SavibenchError
+from savibench.planning import fewest_actions_action
+from savibench.tasks import task_names
+
+SMALL = 4  # episodes per small runtime: they land in the first scenes of the split
+
+
+@pytest.fixture(scope="module")
+def unheard_runtime():
+    return TaskRuntime("unheard", episode_count=SMALL)
+
+
+@pytest.mark.parametrize("task", [t for t in task_names() if t not in ("matrix", "adversarial")])
+def test_check_env_every_task(task):
+    env = gymnasium.make(ENV_ID, task=task, episode_count=SMALL)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    assert set(obs) == set(env.unwrapped.runtime.task.observations)
+
+
+def test_same_seed_same_observations(unheard_runtime):
+    def rollout(seed):
+        env = SemanticAudioNavEnv(runtime=unheard_runtime)
+        obs, _ = env.reset(seed=seed)
+        frames = [obs]
+        rng = np.random.default_rng(seed)
+        for _ in range(12):
+            obs, *_ = env.step(int(rng.integers(1, 4)))
+            frames.append(obs)
+        return frames
+
+    a, b = rollout(5), rollout(5)
+    for fa, fb in zip(a, b, strict=True):
+        for key in fa:
+            assert np.array_equal(fa[key], fb[key]), key
+    assert any(np.abs(f["spectrogram"]).sum() > 0 for f in a)
+
+
+def test_sound_stops_after_duration(unheard_runtime):
+    env = SemanticAudioNavEnv(runtime=unheard_runtime)
+    episode = unheard_runtime.episodes[0]
+    obs, info = env.reset(options={"episode_id": episode.episode_id})
+    assert np.abs(obs["spectrogram"]).sum() > 0 and info["privileged"]["sound_on"]
+    for _ in range(episode.duration + 1):
+        obs, _, terminated, truncated, info = env.step(2)  # turning never ends an episode
+    assert not (terminated or truncated)
+    assert not info["privileged"]["sound_on"]
+    assert np.all(obs["spectrogram"] == 0)
+
+
+def test_reward_and_termination(unheard_runtime):
+    env = SemanticAudioNavEnv(runtime=unheard_runtime)
+    _, info = env.reset(options={"episode_id": unheard_runtime.episodes[1].episode_id})
+    total, d0 = 0.0, info["privileged"]["geodesic_distance"]
+    while True:
+        _, reward, terminated, truncated, info = env.step(info["privileged"]["oracle_action"])
+        total += reward
+        if terminated or truncated:
+            break
+    steps = len(info["actions"])
+    assert terminated and info["metrics"]["success"] == 1.0 and info["metrics"]["spl"] == 1.0
+    assert total == pytest.approx(10.0 + d0 - 0.01 * steps, abs=1e-4)
+
+
+def test_vector_env_make_vec_and_autoreset(unheard_runtime):
+    vec = gymnasium.make_vec(ENV_ID, num_envs=3, vectorization_mode="vector_entry_point", task="unheard",
+                             episode_count=SMALL)
+    obs, _ = vec.reset(seed=0)
+    assert obs["rgb"].shape == (3, 64, 64, 3) and obs["spectrogram"].shape == (3, 65, 26, 2)
+    _, _, terminated, _, infos = vec.step(np.zeros(3, dtype=np.int64))  # STOP ends every episode
+    assert terminated.all() and "final_info" in infos
+    assert vec.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP
+
+
+def test_bad_input(unheard_runtime):
+    env = SemanticAudioNavEnv(runtime=unheard_runtime)
+    env.reset(seed=0)
+    with pytest.raises(SavibenchError, match="out of range"):
+        env.step(7)
+    with pytest.raises(SavibenchError, match="unknown episode id"):
+        env.reset(options={"episode_id": "nope"})
+    with pytest.raises(SavibenchError, match="unknown task"):
+        TaskRuntime("unhaerd")
+
+
+def _play_all(policy: str) -> list[dict]:
+    runtime = TaskRuntime("unheard")  # all 1000 test episodes
+    batch = make_batch(runtime, 1)
+    batch.observation_keys = ()
+    metrics = []
+    for episode in runtime.episodes:
+        batch.reset_env(0, episode)
+        state = batch.states[0]
+        table = fewest_actions(state.scene, episode.view_points) if policy == "fewest" else None
+        while True:
+            if policy == "fewest":
+                action = fewest_actions_action(state.scene, table, state.node, state.heading)
+            else:
+                action = batch.info(0)["privileged"]["oracle_action"]
+            _, terminated, truncated, infos = batch.step(np.array([action]))
+            if terminated[0] or truncated[0]:
+                metrics.append(infos[0]["metrics"])
+                break
+    return metrics
+
+
+def test_oracles_over_all_unheard_test_episodes():
+    shortest = _play_all("geodesic")
+    assert len(shortest) == 1000
+    assert all(m["success"] == 1.0 and m["spl"] == 1.0 for m in shortest)
+    fewest = _play_all("fewest")
+    assert all(m["success"] == 1.0 and m["sna"] == 1.0 for m in fewest)
+
+
+def test_stop_on_another_instance_fails(unheard_runtime):
+    runtime = unheard_runtime
+    for episode in runtime.episodes:
+        scene = runtime.scene(episode.scene_id)
+        twins = [o for o in scene.objects if o.category == episode.object_category and o.id != episode.object_id
+                 and set(o.view_points) - set(episode.view_points)]
+        if twins:
+            break
+    else:
+        raise AssertionError("none of the small set's episodes has a second instance of its category")
+    batch = make_batch(runtime, 1)
+    batch.observation_keys = ()
+    batch.reset_env(0, episode)
+    node = sorted(set(twins[0].view_points) - set(episode.view_points))[0]
+    batch.states[0].node = node  # teleport onto the other instance's view point
+    _, terminated, _, infos = batch.step(np.array([STOP]))
+    assert terminated[0] and infos[0]["metrics"]["success"] == 0.0

@@ -1,0 +1,171 @@
+"""Evaluation: plugins (external and broken), determinism, resume, sharding, oracle bound, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from savibench import evaluate as evaluate_module
+from savibench.agents import find_agents, get_plugin, load_agent
+from savibench.errors import SavibenchError
+from savibench.evaluate import EvalConfig, evaluate
+from savibench.results import load_results
+
+EPISODES = 12
+
+
+def _strip_timing(results: dict) -> dict:
+    return {k: v for k, v in results.items() if k not in ("date", "wall_seconds")}
+
+
+def test_random_is_deterministic_and_round_trips(tmp_path):
+    config = EvalConfig(task="unheard", agent="random", num_episodes=EPISODES, perfect_stopping=True, num_envs=4)
+    a = evaluate(config, tmp_path / "a.json")
+    b = evaluate(EvalConfig(**{**vars(config), "num_envs": 3}), tmp_path / "b.json")
+    assert _strip_timing(a) == _strip_timing(b)  # batching does not change anything
+    assert _strip_timing(load_results(tmp_path / "a.json")) == _strip_timing(a)
+    assert a["perfect_stopping"] and "on_view_point" in a["privileged_keys"]
+    assert len(a["episodes"]) == EPISODES and a["complete"]
+
+
+def test_oracle_is_the_upper_bound(tmp_path):
+    r = evaluate(EvalConfig(task="unheard", agent="oracle", num_episodes=EPISODES), tmp_path / "o.json")
+    assert r["aggregate"]["success"]["mean"] == 1.0 and r["aggregate"]["spl"]["mean"] == 1.0
+    assert r["privileged_keys"] == ["oracle_action"]
+
+
+def test_interrupted_evaluation_resumes_to_the_same_results(tmp_path, monkeypatch):
+    config = EvalConfig(task="unheard", agent="random", num_episodes=EPISODES, perfect_stopping=True, num_envs=2)
+    full = evaluate(config, tmp_path / "full.json")
+    monkeypatch.setattr(evaluate_module, "_SAVE_EVERY_SECONDS", 0.0)
+    seen = []
+
+    def interrupt(record):
+        seen.append(record["episode_id"])
+        if len(seen) == 5:
+            raise KeyboardInterrupt
+
+    out = tmp_path / "partial.json"
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(config, out, on_progress=interrupt)
+    partial = load_results(out)
+    assert not partial["complete"] and 0 < len(partial["episodes"]) < EPISODES
+    resumed = evaluate(config, out)
+    assert resumed["episodes"] == full["episodes"]
+    assert resumed["aggregate"] == full["aggregate"]
+
+
+def test_two_rank_torchrun_equals_single_process(tmp_path):
+    single = evaluate(EvalConfig(task="unheard", agent="random", num_episodes=8, perfect_stopping=True),
+                      tmp_path / "single.json")
+    out = tmp_path / "ranks.json"
+    env = {**os.environ, "SAVIBENCH_NO_PROGRESS": "1"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29517",
+           "-m", "savibench", "eval", "--distributed", "--agent", "random", "--task", "unheard", "--episodes", "8",
+           "--perfect-stopping", "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    merged = load_results(out)
+    assert merged["episodes"] == single["episodes"]
+    assert merged["aggregate"] == single["aggregate"]
+
+
+def _write_plugin(root: Path, dist: str, module: str, body: str, entry: str) -> Path:
+    pkg = root / dist
+    (pkg / module).mkdir(parents=True)
+    (pkg / module / "__init__.py").write_text(textwrap.dedent(body))
+    (pkg / "pyproject.toml").write_text(textwrap.dedent(f"""
+        [build-system]
+        requires = ["setuptools>=68"]
+        build-backend = "setuptools.build_meta"
+        [project]
+        name = "{dist}"
+        version = "0.3.0"
+        [project.entry-points."savibench.agents"]
+        {entry} = "{module}:Agent"
+        [tool.setuptools]
+        packages = ["{module}"]
+        """))
+    return pkg
+
+
+GOOD = """
+    import numpy as np
+
+    class Agent:
+        name = "always-left"
+        version = "0.3"
+        observation_keys = ()
+        privileged_keys = ()
+
+        def __init__(self, checkpoint=None):
+            pass
+
+        def begin_episode(self, env_index, seed):
+            pass
+
+        def act(self, env_indices, observations, privileged):
+            return np.full(len(env_indices), 2)
+    """
+
+
+@pytest.fixture(scope="module")
+def installed_plugins(tmp_path_factory):
+    root = tmp_path_factory.mktemp("plugins")
+    target = root / "site"
+    pkgs = [_write_plugin(root, "left-agent", "left_agent", GOOD, "always-left"),
+            _write_plugin(root, "broken-import", "broken_import", "import does_not_exist\n", "broken-import"),
+            _write_plugin(root, "no-act", "no_act", "class Agent:\n    name = 'x'\n", "no-act")]
+    for pkg in pkgs:
+        subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+                        "--target", str(target), str(pkg)], check=True, capture_output=True, timeout=300)
+    sys.path.insert(0, str(target))
+    yield target
+    sys.path.remove(str(target))
+
+
+def test_external_and_broken_plugins(installed_plugins, tmp_path):
+    plugins = find_agents()
+    assert {"always-left", "broken-import", "no-act", "random", "oracle"} <= set(plugins)
+    assert plugins["always-left"].distribution == "left-agent"
+    with pytest.raises(SavibenchError, match="failed to load agent broken-import from broken-import: "
+                                             "ModuleNotFoundError"):
+        get_plugin("broken-import").load()
+    with pytest.raises(SavibenchError, match="missing begin_episode, act"):
+        get_plugin("no-act").load()
+    results = evaluate(EvalConfig(task="unheard", agent="always-left", num_episodes=3), tmp_path / "l.json")
+    assert results["agent"]["distribution"] == "left-agent"
+    assert all(set(e["actions"]) == {2} and len(e["actions"]) == 500 for e in results["episodes"])
+    listing = subprocess.run([sys.executable, "-m", "savibench", "agents", "list"], capture_output=True, text=True,
+                             env={**os.environ, "PYTHONPATH": str(installed_plugins), "COLUMNS": "200"})
+    assert listing.returncode == 0
+    assert "always-left" in listing.stdout and "random" in listing.stdout
+    assert "failed to load agent broken-import from broken-import" in listing.stdout
+
+
+def test_bad_input(tmp_path):
+    with pytest.raises(SavibenchError, match="Did you mean 'random'"):
+        load_agent("randon")
+    bad = tmp_path / "old.json"
+    bad.write_text(json.dumps({"schema_version": 0}))
+    with pytest.raises(SavibenchError, match="schema_version"):
+        load_results(bad)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["eval", "--agent", "nobody"], "unknown agent 'nobody'"),
+    (["eval", "--agent", "random", "--task", "nope"], "unknown task 'nope'"),
+    (["scenes", "show", "cpu-test-99"], "out of range"),
+])
+def test_cli_errors_are_one_line(args, message):
+    proc = subprocess.run([sys.executable, "-m", "savibench", *args], capture_output=True, text=True,
+                          env={**os.environ, "COLUMNS": "300"})
+    assert proc.returncode == 2
+    assert message in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1

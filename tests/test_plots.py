@@ -1,0 +1,86 @@
+"""Figures: the cumulative success curve, the replayed trajectory, and the PNGs and CLI that draw them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+from test_leaderboard import scripted_results, small_task_runtime, two_scene_runtime
+from typer.testing import CliRunner
+
+from savibench.cli.plot import app
+from savibench.errors import SavibenchError
+from savibench.leaderboard import replay_path
+from savibench.plots import cumulative_success, plot_silence, plot_trajectory
+from savibench.results import load_results, save_results
+
+
+@pytest.fixture(scope="module")
+def runtime():
+    return two_scene_runtime()
+
+
+@pytest.fixture(scope="module")
+def results_files(runtime, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("results")
+    paths = []
+    for perfect_stopping in (False, True):
+        paths.append(folder / f"scripted-{perfect_stopping}.json")
+        save_results(paths[-1], scripted_results(runtime, perfect_stopping=perfect_stopping))
+    return paths
+
+
+def assert_png(path, min_bytes: int = 20_000) -> np.ndarray:
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > min_bytes
+    image = imread(path)
+    assert image[..., :3].std() > 0.05  # not a blank canvas
+    return image
+
+
+def test_cumulative_success_follows_the_paper_definition():
+    records = [{"silence_ratio": r, "success": s} for r, s in ((2.5, 1.0), (0.5, 0.0), (1.5, 1.0), (0.8, 1.0))]
+    x, y = cumulative_success(records)
+    np.testing.assert_array_equal(x, [0.5, 0.8, 1.5, 2.5])
+    np.testing.assert_allclose(y, [0.0, 0.25, 0.5, 0.75])  # successes with ratio <= x over all 4 episodes
+    with pytest.raises(SavibenchError):
+        cumulative_success([])
+
+
+def test_silence_plot_writes_a_png(tmp_path, results_files):
+    out = plot_silence(results_files, tmp_path / "figs" / "silence.png")
+    assert_png(out)
+
+
+def test_replayed_path_ends_where_the_record_says(runtime, results_files):
+    for record in load_results(results_files[0])["episodes"]:
+        scene, poses = replay_path(runtime, record["episode_id"], record["actions"])
+        episode = runtime.episode(record["episode_id"])
+        assert poses[0] == (episode.start_node, episode.start_heading)
+        assert len(poses) == len(record["actions"]) + 1
+        final_distance = scene.distances[poses[-1][0], list(episode.view_points)].min()
+        assert final_distance == pytest.approx(record["dtg"])
+
+
+def test_trajectory_plot_writes_a_png(tmp_path, runtime, results_files):
+    records = load_results(results_files[0])["episodes"]
+    wandering = next(r for r in records if len(r["actions"]) > runtime.episode(r["episode_id"]).duration)
+    out = plot_trajectory(results_files[0], wandering["episode_id"], tmp_path / "trajectory.png", runtime)
+    assert_png(out)
+    with pytest.raises(SavibenchError, match="not in"):
+        plot_trajectory(results_files[0], "cpu-test-09-00000", tmp_path / "missing.png", runtime)
+
+
+def test_plot_cli(tmp_path):
+    small = small_task_runtime()
+    path = tmp_path / "small.json"
+    save_results(path, scripted_results(small))
+    runner = CliRunner()
+    silence = runner.invoke(app, ["silence", "--results", str(path), "--results", str(path),
+                                  "--out", str(tmp_path / "s.png")])
+    assert silence.exit_code == 0, silence.output
+    episode = small.episodes[0].episode_id
+    trajectory = runner.invoke(app, ["trajectory", "--results", str(path), "--episode", episode,
+                                     "--out", str(tmp_path / "t.png")])
+    assert trajectory.exit_code == 0, trajectory.output
+    assert_png(tmp_path / "s.png")
+    assert_png(tmp_path / "t.png")
