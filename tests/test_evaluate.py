@@ -137,7 +137,7 @@ def test_external_and_broken_plugins(installed_plugins, tmp_path):
     with pytest.raises(SavibenchError, match="failed to load agent broken-import from broken-import: "
                                              "ModuleNotFoundError"):
         get_plugin("broken-import").load()
-    with pytest.raises(SavibenchError, match="missing begin_episode, act"):
+    with pytest.raises(SavibenchError, match="missing version, observation_keys, privileged_keys, begin_episode, act"):
         get_plugin("no-act").load()
     results = evaluate(EvalConfig(task="unheard", agent="always-left", num_episodes=3), tmp_path / "l.json")
     assert results["agent"]["distribution"] == "left-agent"
