@@ -108,8 +108,7 @@ def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect
     if missing:
         raise SavibenchError(f"agent {agent.name!r} needs observation {missing[0]!r}, which task "
                              f"{runtime.task.name!r} does not give ({', '.join(runtime.task.observations)}).")
-    batch = make_batch(runtime, num_envs)
-    batch.observation_keys = tuple(agent.observation_keys)
+    batch = make_batch(runtime, num_envs, tuple(agent.observation_keys))
     pending = list(episodes)[::-1]
     active: list[int] = []
     free = list(range(num_envs))[::-1]

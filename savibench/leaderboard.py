@@ -19,7 +19,6 @@ Example::
 from __future__ import annotations
 
 import datetime
-import functools
 import hashlib
 import json
 import re
@@ -28,6 +27,7 @@ from pathlib import Path
 from rich.table import Table
 
 from savibench.agents import get_plugin
+from savibench.envs.audionav import make_batch
 from savibench.envs.core import NavigationBatch
 from savibench.envs.runtime import TaskRuntime
 from savibench.episodes import episodes_hash
@@ -37,7 +37,7 @@ from savibench.metrics import EPISODE_METRICS, METRICS, PairedDifference, aggreg
 from savibench.results import load_results
 from savibench.sim.cache import atomic_write_bytes
 from savibench.sim.presets import GENERATOR_VERSION
-from savibench.sim.scene import Scene, navigation_scene, parse_scene_id
+from savibench.sim.scene import Scene
 
 REPLAY_TOLERANCE = 1e-9
 """Largest difference between a stored and a replayed number that still counts as equal."""
@@ -54,21 +54,12 @@ def results_runtime(results: dict) -> TaskRuntime:
     return TaskRuntime(results["task"], results["split"], episode_count=results["dataset"].get("num_task_episodes"))
 
 
-@functools.lru_cache(maxsize=4)
-def _navigation_scene(scene_id: str) -> Scene:
-    preset, split, index = parse_scene_id(scene_id)
-    return navigation_scene(split, index, preset)
-
-
 def replay_batch(runtime: TaskRuntime, num_envs: int = 1) -> NavigationBatch:
     """A batch that steps ``runtime``'s episodes without observations (replay needs no views or audio).
 
     Scenes the runtime has already loaded are reused; others are loaded without their views.
     """
-    def load_scene(scene_id: str) -> Scene:
-        return runtime.scenes[scene_id] if scene_id in runtime.scenes else _navigation_scene(scene_id)
-
-    return NavigationBatch(num_envs, load_scene, runtime.audio, runtime.clip_ids, runtime.task.max_steps, ())
+    return make_batch(runtime, num_envs, observation_keys=())
 
 
 def replay_path(runtime: TaskRuntime, episode_id: str, actions: list[int]) -> tuple[Scene, list[tuple[int, int]]]:

@@ -25,7 +25,7 @@ def unheard_runtime():
     return TaskRuntime("unheard", episode_count=SMALL)
 
 
-@pytest.mark.parametrize("task", [t for t in task_names() if t not in ("matrix", "adversarial")])
+@pytest.mark.parametrize("task", task_names())
 def test_check_env_every_task(task):
     env = gymnasium.make(ENV_ID, task=task, episode_count=SMALL)
     check_env(env.unwrapped, skip_render_check=True)
@@ -100,8 +100,7 @@ def test_bad_input(unheard_runtime):
 
 def _play_all(policy: str) -> list[dict]:
     runtime = TaskRuntime("unheard")  # all 1000 test episodes
-    batch = make_batch(runtime, 1)
-    batch.observation_keys = ()
+    batch = make_batch(runtime, 1, observation_keys=())
     metrics = []
     for episode in runtime.episodes:
         batch.reset_env(0, episode)
@@ -137,8 +136,7 @@ def test_stop_on_another_instance_fails(unheard_runtime):
             break
     else:
         raise AssertionError("none of the small set's episodes has a second instance of its category")
-    batch = make_batch(runtime, 1)
-    batch.observation_keys = ()
+    batch = make_batch(runtime, 1, observation_keys=())
     batch.reset_env(0, episode)
     node = sorted(set(twins[0].view_points) - set(episode.view_points))[0]
     batch.states[0].node = node  # teleport onto the other instance's view point

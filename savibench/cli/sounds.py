@@ -84,3 +84,33 @@ def export(out: Path = typer.Option(..., "--out", help="The WAV file to write.")
     except OSError as exc:
         raise SavibenchError(f"cannot write {out} ({exc.strerror or exc}); choose a writable path.") from None
     console.print(f"wrote {out} ({wave.size / bank.sample_rate:.1f} s)")
+
+
+@app.command()
+def listen(scene: str = typer.Argument(..., help="Scene id, e.g. cpu-test-00."),
+           object_id: int = typer.Option(..., "--object", help="Object id (see `savibench scenes show`)."),
+           node: int = typer.Option(..., "--node", help="Receiver node."),
+           heading: int = typer.Option(0, "--heading", help="Receiver heading 0..3 (0 faces +x, 1 +y)."),
+           seconds: int = typer.Option(5, "--seconds", help="How many seconds to render."),
+           split: str = typer.Option("test", "--split", help="Which third of the object's clip plays."),
+           out: Path = typer.Option(..., "--out", help="Stereo WAV file (left, right)."),
+           seed: int = SEED, sound_bank: str = SOUND_BANK) -> None:
+    """Write the binaural audio the agent hears at a pose from a sounding object (for headphones)."""
+    import numpy as np
+
+    from savibench.sim.acoustics import binaural_rir
+    from savibench.sim.audio import received_window
+    from savibench.sim.scene import load_scene_by_id
+
+    if seconds < 1:
+        raise SavibenchError(f"--seconds {seconds} must be at least 1.")
+    s = load_scene_by_id(scene)
+    obj = s.object(object_id)
+    clip = load_sound_bank(sound_bank, seed).clip(obj.category, split)
+    rir = binaural_rir(s, obj.position, node, heading)
+    wave = np.concatenate([received_window(clip, w % (clip.size // 16000), rir) for w in range(seconds)], axis=1)
+    write_wav(out, wave.T)
+    rms = np.sqrt((wave ** 2).mean(axis=1))
+    left, right = 20 * np.log10(rms + 1e-12)
+    console.print(f"wrote {out}: {obj.category} (object {object_id}) heard at node {node} heading {heading}, "
+                  f"{seconds} s, RMS left {left:.1f} dB, right {right:.1f} dB")

@@ -45,10 +45,17 @@ from savibench.envs.spaces import ACTION_SPACE, observation_space
 from savibench.errors import SavibenchError
 
 
-def make_batch(runtime: TaskRuntime, num_envs: int) -> NavigationBatch:
-    """A :class:`NavigationBatch` of ``num_envs`` episodes drawing on ``runtime``."""
-    return NavigationBatch(num_envs, runtime.scene, runtime.audio, runtime.clip_ids, runtime.task.max_steps,
-                           runtime.task.observations)
+def make_batch(runtime: TaskRuntime, num_envs: int, observation_keys: tuple[str, ...] | None = None
+               ) -> NavigationBatch:
+    """A :class:`NavigationBatch` of ``num_envs`` episodes drawing on ``runtime``.
+
+    ``observation_keys`` (default: the task's) are the observations computed each step; scenes are
+    loaded without their views when neither rgb nor depth is among them.
+    """
+    keys = runtime.task.observations if observation_keys is None else tuple(observation_keys)
+    views = "rgb" in keys or "depth" in keys
+    return NavigationBatch(num_envs, lambda scene_id: runtime.scene(scene_id, views=views), runtime.audio,
+                           runtime.clip_ids, runtime.task.max_steps, keys, attacker=runtime.attacker())
 
 
 class SemanticAudioNavEnv(gym.Env):

@@ -7,7 +7,9 @@ state of B episodes in numpy arrays; the gymnasium, vector and PettingZoo envs a
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,6 +21,9 @@ from savibench.sim.audio import SPECTROGRAM_SHAPE, AudioRenderer, SoundSource
 from savibench.sim.scene import Scene
 from savibench.sim.semantics import CATEGORIES, CATEGORY_INDEX
 from savibench.sim.types import HEADING_VECTORS
+
+if TYPE_CHECKING:
+    from savibench.envs.attacker import AttackerState
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
 ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
@@ -42,19 +47,25 @@ class EpisodeState:
     actions: list[int] = field(default_factory=list)
     done: bool = False
     success: bool = False
+    attack: AttackerState | None = None  # the sound attacker's current state, on adversarial tasks
 
 
 class NavigationBatch:
-    """B episodes stepped together. ``load_scene(scene_id)`` and ``clip(sound_id, kind)`` are injected."""
+    """B episodes stepped together. ``load_scene(scene_id)`` and ``clip(sound_id, kind)`` are injected.
+
+    An optional ``attacker(state, previous) -> AttackerState`` (:mod:`savibench.envs.attacker`) is
+    called at reset and after every step; its sound is mixed into what the agent hears.
+    """
 
     def __init__(self, num_envs: int, load_scene, audio: AudioRenderer, clip_ids, max_steps: int,
-                 observation_keys: tuple[str, ...]):
+                 observation_keys: tuple[str, ...], attacker: Callable | None = None):
         self.num_envs = num_envs
         self.load_scene = load_scene
         self.audio = audio
         self.clip_ids = clip_ids  # (episode) -> (target clip id, distractor clip id or None)
         self.max_steps = max_steps
         self.observation_keys = observation_keys
+        self.attacker = attacker
         self.states: list[EpisodeState | None] = [None] * num_envs
 
     # --- episode control -------------------------------------------------------------------
@@ -66,6 +77,8 @@ class NavigationBatch:
                                  f"scene {scene.scene_id} (0..{scene.num_nodes - 1}); the episode file is stale.")
         distance = scene.distances[:, list(episode.view_points)].min(axis=1)
         self.states[i] = EpisodeState(episode, scene, distance, episode.start_node, episode.start_heading)
+        if self.attacker is not None:
+            self.states[i].attack = self.attacker(self.states[i], None)
 
     def step(self, actions: np.ndarray, envs: list[int] | None = None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
@@ -86,6 +99,8 @@ class NavigationBatch:
             if s is None or s.done:
                 raise SavibenchError(f"env {i} has no running episode; reset it before stepping.")
             rewards[k], terminated[k], truncated[k] = self._step_one(s, int(action))
+            if self.attacker is not None:
+                s.attack = self.attacker(s, s.attack)
             infos.append(self.info(i))
         return rewards, terminated, truncated, infos
 
@@ -151,6 +166,10 @@ class NavigationBatch:
             x, y, _ = s.scene.node_positions[node]
             sources.append(SoundSource(distractor, window % self.audio.n_windows(distractor),
                                        (s.scene.scene_id, (float(x), float(y), DISTRACTOR_HEIGHT), s.node, s.heading)))
+        attack = s.attack
+        if attack is not None and attack.gain > 0:  # the gain rides in the RIR key; the runtime scales the RIR
+            sources.append(SoundSource(attack.clip_id, attack.window_index % self.audio.n_windows(attack.clip_id),
+                                       (s.scene.scene_id, attack.position, s.node, s.heading, attack.gain)))
         return sources
 
     def _spectrograms(self, states: list[EpisodeState]) -> np.ndarray:

@@ -3,10 +3,18 @@
 :class:`TaskRuntime` resolves a task (and an optional split override, used for training) to its
 episode list, loads scenes on demand, registers the clips the task plays and answers RIR requests
 from the acoustics model. Envs built on the same runtime share its caches.
+
+Two task options are resolved here. ``per_distractor_type`` (the matrix task) repeats the
+distractor episodes once per distractor sound of the split, so that success can be read per goal
+category x distractor type. ``attacker = "scripted"`` gives envs a :class:`ScriptedAttacker`,
+which takes the place of the episode's static distractor.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
+from savibench.envs.attacker import ScriptedAttacker
 from savibench.episodes import (
     EPISODE_COUNTS,
     Episode,
@@ -19,7 +27,7 @@ from savibench.errors import SavibenchError
 from savibench.sim import acoustics
 from savibench.sim.audio import AudioRenderer
 from savibench.sim.presets import check_split
-from savibench.sim.scene import Scene, load_scene_by_id
+from savibench.sim.scene import Scene, load_scene_by_id, navigation_scene, parse_scene_id
 from savibench.sim.sounds import SoundBank, load_sound_bank
 from savibench.tasks import Task, load_task
 
@@ -28,7 +36,12 @@ class TaskRuntime:
     """Episodes, scenes, clips and RIRs of one task on one split."""
 
     def __init__(self, task: str | Task = "unheard", split: str | None = None, episodes: list[Episode] | None = None,
-                 sound_bank: str | None = None, sound_seed: int = 0, episode_count: int | None = None):
+                 sound_bank: str | None = None, sound_seed: int = 0, episode_count: int | None = None,
+                 task_episodes: int | None = None):
+        """``episodes`` is the final episode list (nothing is repeated); else ``episode_count`` episodes
+        are generated (the task's count by default), each repeated once per distractor type on a
+        ``per_distractor_type`` task. ``task_episodes`` is the alternative a results file allows: the
+        length of the final list."""
         self.task = task if isinstance(task, Task) else load_task(task)
         self.split = check_split(split) if split else self.task.scene_split
         # Training and validation hear their own split's clips and distractors; the test split hears the task's.
@@ -36,12 +49,23 @@ class TaskRuntime:
         self.distractor_split = None
         if self.task.has_distractor:
             self.distractor_split = self.task.distractors if self.split == self.task.scene_split else self.split
+        if self.task.attacker != "none" and not self.task.has_distractor:
+            raise SavibenchError(f"task {self.task.name!r} has attacker {self.task.attacker!r} but no distractor "
+                                 "sounds for it to play; set 'distractors' in its task file.")
         self._sound_bank, self._sound_seed, self._bank = sound_bank, sound_seed, None
-        self.episodes = episodes if episodes is not None else self._episodes(episode_count)
+        if episodes is None:
+            if task_episodes is not None:
+                episode_count = self._base_count(task_episodes)
+            episodes = self._episodes(episode_count)
+            if self.repeats_per_type:
+                episodes = [replace(e, episode_id=f"{e.episode_id}-{name}", distractor_sound_id=name)
+                            for name in self.distractor_types() for e in episodes]
+        self.episodes = episodes
         if not self.episodes:
             raise SavibenchError(f"task {self.task.name!r} on split {self.split!r} has no episodes.")
         self.by_id = {e.episode_id: e for e in self.episodes}
         self.scenes: dict[str, Scene] = {}
+        self._navigation_scenes: dict[str, Scene] = {}
         self.audio = AudioRenderer(rir_for=self.rir)
 
     @property
@@ -59,10 +83,26 @@ class TaskRuntime:
         path = episodes_path(preset, self.split, f"{variant}-{count}")
         if path.exists():
             return load_episodes(path)[0]
-        names = self.bank.distractor_names(self.distractor_split) if self.distractor_split else None
-        episodes, meta = generate_episodes(self.split, preset, count, distractors=names, variant=variant)
+        episodes, meta = generate_episodes(self.split, preset, count, distractors=self.distractor_types() or None,
+                                           variant=variant)
         save_episodes(path, episodes, meta)
         return episodes
+
+    @property
+    def repeats_per_type(self) -> bool:
+        """Whether generated episodes are repeated per distractor type (a per-type task on its own split)."""
+        return self.task.per_distractor_type and self.split == self.task.scene_split
+
+    def distractor_types(self) -> list[str]:
+        """The distractor sounds this runtime's episodes draw on (none without distractors), sorted."""
+        return self.bank.distractor_names(self.distractor_split) if self.distractor_split else []
+
+    def _base_count(self, task_episodes: int) -> int:
+        repeats = len(self.distractor_types()) if self.repeats_per_type else 1
+        if task_episodes < 1 or task_episodes % repeats:
+            raise SavibenchError(f"task {self.task.name!r} cannot have {task_episodes} episodes: the count must be a "
+                                 f"positive multiple of its {repeats} distractor types.")
+        return task_episodes // repeats
 
     def episode(self, episode_id: str) -> Episode:
         """The episode with this id, or a one-line error."""
@@ -71,25 +111,49 @@ class TaskRuntime:
                                  f"{self.split!r}; ids look like {self.episodes[0].episode_id!r}.")
         return self.by_id[episode_id]
 
-    def scene(self, scene_id: str) -> Scene:
-        """A scene of this task, loaded once."""
-        if scene_id not in self.scenes:
-            self.scenes[scene_id] = load_scene_by_id(scene_id)
+    def scene(self, scene_id: str, views: bool = True) -> Scene:
+        """A scene of this task, loaded once; ``views=False`` skips the pre-rendered views if not loaded."""
+        if scene_id in self.scenes:
+            return self.scenes[scene_id]
+        if not views:
+            if scene_id not in self._navigation_scenes:
+                preset, split, index = parse_scene_id(scene_id)
+                self._navigation_scenes[scene_id] = navigation_scene(split, index, preset)
+            return self._navigation_scenes[scene_id]
+        self.scenes[scene_id] = load_scene_by_id(scene_id)
         return self.scenes[scene_id]
 
     def rir(self, key) -> object:
-        """Binaural RIR for an audio key (scene id, source xyz, receiver node, heading)."""
-        scene_id, source, node, heading = key
-        return acoustics.binaural_rir(self.scene(scene_id), source, node, heading)
+        """Binaural RIR for an audio key (scene id, source xyz, receiver node, heading[, gain]).
+
+        An attacker's key carries its gain as a fifth element, which scales the RIR.
+        """
+        scene_id, source, node, heading, *gain = key
+        rir = acoustics.binaural_rir(self.scene(scene_id), source, node, heading)
+        return rir * gain[0] if gain else rir
 
     def clip_ids(self, episode: Episode) -> tuple[str, str | None]:
-        """Clip ids (registered on first use) of an episode's target and distractor sounds."""
+        """Clip ids (registered on first use) of an episode's target and static distractor sounds.
+
+        On a task with an attacker the attacker replaces the static distractor (None here).
+        """
         target = f"{episode.sound_id}/{self.sound_split}"
         if not self.audio.has_clip(target):
             self.audio.add_clip(target, self.bank.clip(episode.sound_id, self.sound_split))
         distractor = None
-        if episode.distractor_sound_id is not None:
-            distractor = f"distractor/{episode.distractor_sound_id}"
-            if not self.audio.has_clip(distractor):
-                self.audio.add_clip(distractor, self.bank.distractor(episode.distractor_sound_id))
+        if episode.distractor_sound_id is not None and self.task.attacker == "none":
+            distractor = self.distractor_clip(episode.distractor_sound_id)
         return target, distractor
+
+    def distractor_clip(self, name: str) -> str:
+        """The clip id of distractor sound ``name``, registered on first use."""
+        clip_id = f"distractor/{name}"
+        if not self.audio.has_clip(clip_id):
+            self.audio.add_clip(clip_id, self.bank.distractor(name))
+        return clip_id
+
+    def attacker(self) -> ScriptedAttacker | None:
+        """A new scripted sound attacker for an env of this runtime, or None when the task has none."""
+        if self.task.attacker == "none":
+            return None
+        return ScriptedAttacker(self.distractor_types(), self.distractor_clip)

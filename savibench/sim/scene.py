@@ -278,14 +278,24 @@ def load_scene(split: str, index: int, preset: str = "cpu", image_size: int | No
 
 
 def navigation_scene(split: str, index: int, preset: str = "cpu") -> Scene:
-    """The scene's graph and objects: from the cache when built, else built without views (fast).
+    """The scene's graph and objects, without views unless the full scene is already cached.
 
-    Episode generation and statistics need no views; the navigation data is identical either way.
+    Episode generation, statistics, replay and agents that see no images need no views; the
+    navigation data is identical either way. A view-less entry is cached beside the full one.
     """
+    get_preset(preset)
+    check_split(split)
+    _check_index(split, index)
     path = scene_cache_path(split, index, preset)
     if path.exists():
         return load_scene(split, index, preset)
-    return build_scene(split, index, preset, render=False)
+    nav_path = path.with_name(path.name.replace(".npz", "-noviews.npz"))
+    entry = load_entry(nav_path)
+    if entry is not None:
+        return _from_entry(*entry)
+    scene = build_scene(split, index, preset, render=False)
+    save_entry(nav_path, *_to_entry(scene))
+    return scene
 
 
 def load_scene_by_id(value: str) -> Scene:

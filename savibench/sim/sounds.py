@@ -207,7 +207,7 @@ def synthetic_bank_dir(seed: int = 0) -> Path:
 
 
 def write_wav(path: str | Path, wave: np.ndarray) -> None:
-    """Write a 16 kHz clip as a 16-bit mono WAV file, atomically."""
+    """Write a 16 kHz clip, mono (n,) or multi-channel (n, channels), as a 16-bit WAV file, atomically."""
     buffer = io.BytesIO()
     wavfile.write(buffer, SAMPLE_RATE, _int16(wave))
     atomic_write_bytes(Path(path), buffer.getvalue())
