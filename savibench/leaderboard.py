@@ -51,7 +51,7 @@ _FILE_NAME = re.compile(r"[A-Za-z0-9_.+-]+")
 # --- replay ------------------------------------------------------------------------------------
 def results_runtime(results: dict) -> TaskRuntime:
     """The task runtime a results file was evaluated on: its task, split and episode dataset."""
-    return TaskRuntime(results["task"], results["split"], episode_count=results["dataset"].get("num_task_episodes"))
+    return TaskRuntime(results["task"], results["split"], task_episodes=results["dataset"].get("num_task_episodes"))
 
 
 def replay_batch(runtime: TaskRuntime, num_envs: int = 1) -> NavigationBatch:

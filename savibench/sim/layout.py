@@ -72,9 +72,9 @@ def _carve_corridors(rect: Rect, count: int, rng: np.random.Generator) -> tuple[
     return hallways, blocks
 
 
-_SMALL_ROOM_TYPES = ("bathroom", "laundry", "bathroom", "office")
-_OTHER_ROOM_TYPES = ("bedroom", "bedroom", "bedroom", "bathroom", "bathroom", "dining_room", "office",
-                     "gym", "laundry", "living_room")  # fmt: skip
+_SMALL_ROOM_TYPES = ("bathroom", "laundry", "office", "bathroom", "laundry")
+_OTHER_ROOM_TYPES = ("bedroom", "bedroom", "bedroom", "bathroom", "dining_room", "office", "gym",
+                     "living_room")  # fmt: skip
 
 
 def _assign_types(rects: list[Rect], rng: np.random.Generator) -> list[str]:
@@ -122,11 +122,15 @@ def _pick_door_edge(edges: list[tuple[float, float, int]], rng: np.random.Genera
 
 def _place_doorways(rooms: list[Room], cell_room: np.ndarray, preset: ScenePreset,
                     rng: np.random.Generator) -> list[Doorway]:
-    """A random spanning tree of doorways over adjacent rooms, plus extra loops."""
+    """A random spanning tree of doorways over adjacent rooms, plus extra loops.
+
+    Bathrooms are leaves where the plan allows (one doorway, from a room that is not a bathroom), so
+    nobody walks through a bathroom to reach the rest of the home; hallways are joined first.
+    """
     shared = _shared_edges(cell_room)
     pairs = sorted(shared)
     rng.shuffle(pairs)
-    hallway_first = sorted(pairs, key=lambda p: -int(any(rooms[r].type == "hallway" for r in p)))
+    pairs = sorted(pairs, key=lambda p: -int(any(rooms[r].type == "hallway" for r in p)))
     parent = list(range(len(rooms)))
 
     def find(r: int) -> int:
@@ -135,15 +139,22 @@ def _place_doorways(rooms: list[Room], cell_room: np.ndarray, preset: ScenePrese
             r = parent[r]
         return r
 
-    chosen = []
-    for pair in hallway_first:
-        ra, rb = find(pair[0]), find(pair[1])
-        bathroom = any(rooms[r].type == "bathroom" for r in pair)
-        if ra != rb:
-            parent[ra] = rb
-            chosen.append(pair)
-        elif not bathroom and rng.random() < preset.extra_door_probability:
-            chosen.append(pair)
+    def bathrooms(pair) -> int:
+        return sum(rooms[r].type == "bathroom" for r in pair)
+
+    chosen, has_door = [], set()
+    for wanted in (0, 1, 2):  # first the home without bathrooms, then one door per bathroom, then the rest
+        for pair in pairs:
+            if bathrooms(pair) != wanted or (wanted == 1 and any(r in has_door for r in pair
+                                                                  if rooms[r].type == "bathroom")):
+                continue
+            ra, rb = find(pair[0]), find(pair[1])
+            if ra != rb:
+                parent[ra] = rb
+                chosen.append(pair)
+                has_door.update(pair)
+            elif wanted == 0 and rng.random() < preset.extra_door_probability:
+                chosen.append(pair)
     doorways = []
     for pair in sorted(chosen):
         cx, cy, axis = _pick_door_edge(shared[pair], rng)

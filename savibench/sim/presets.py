@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from savibench.errors import unknown
 
-GENERATOR_VERSION = "g1"
+GENERATOR_VERSION = "g2"
 SPLIT_SIZES: dict[str, int] = {"train": 59, "val": 11, "test": 15}
 SPLIT_SEED_BASE: dict[str, int] = {"train": 0, "val": 100_000, "test": 200_000}  # disjoint seeds
 
