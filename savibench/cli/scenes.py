@@ -12,7 +12,7 @@ from rich.table import Table
 
 from savibench.errors import SavibenchError
 from savibench.sim.presets import PRESETS, SPLIT_SIZES, check_split, get_preset
-from savibench.sim.scene import build_scenes, load_scene, load_scene_by_id, scene_cache_path, scene_id
+from savibench.sim.scene import build_scenes, load_scene_by_id, navigation_scene, scene_cache_path, scene_id
 
 app = typer.Typer(help="Build, list, measure, show and export scenes.", no_args_is_help=True)
 console = Console()
@@ -67,9 +67,8 @@ def stats(split: str = SPLIT, preset: str = PRESET,
     rows = []
     with progress() as bar:
         task = bar.add_task(f"measuring {preset} {split}", total=count)
-        build_scenes(split, preset, count)
         for i in range(count):
-            rows.append(scene_statistics(load_scene(split, i, preset), rng))
+            rows.append(scene_statistics(navigation_scene(split, i, preset), rng))
             bar.advance(task)
     table = Table("scene", "nodes", "rooms", "objects", "categories", "inst/category", "goal has twin",
                   "random walk SR", title=f"{preset} {split}: random walker with perfect stopping, 500 steps")

@@ -16,7 +16,7 @@ def observation_space(keys: tuple[str, ...], image_size: int = 64, max_steps: in
     all_spaces = {
         "rgb": spaces.Box(0, 255, (image_size, image_size, 3), np.uint8),
         "depth": spaces.Box(0.0, 1.0, (image_size, image_size, 1), np.float32),
-        "spectrogram": spaces.Box(0.0, np.inf, SPECTROGRAM_SHAPE, np.float32),
+        "spectrogram": spaces.Box(0.0, 20.0, SPECTROGRAM_SHAPE, np.float32),  # log1p of magnitudes
         "pose": spaces.Box(np.array([-1e3, -1e3, -np.pi, 0], np.float32),
                            np.array([1e3, 1e3, np.pi, max_steps], np.float32), dtype=np.float32),
         "category": spaces.Box(0.0, 1.0, (len(CATEGORIES),), np.float32),
