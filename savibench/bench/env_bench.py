@@ -2,7 +2,9 @@
 
 Two episode mixes: the ``unheard`` task's episodes as they are (the sound lasts ~15 s, so most steps
 of a long episode are silent), and the same episodes with the sound on for every step. Random
-actions never STOP, so episodes end by truncation and are restarted (autoreset), as in training.
+actions never STOP, so episodes end by truncation at 500 steps and are restarted (autoreset), as in
+training. The mix is timed over whole episodes (a multiple of 500 steps), so its sounding share is
+the task's own; the all-sounding case is timed for a fixed number of steps.
 """
 
 from __future__ import annotations
@@ -54,19 +56,18 @@ def _time_vector(runtime: TaskRuntime, num_envs: int, steps: int, rng: np.random
     return steps * num_envs / elapsed
 
 
-def run_env_bench(num_envs: int = 64, seconds_per_case: float = 3.0, episodes: int = 200) -> dict:
+def run_env_bench(num_envs: int = 64, sounding_steps: int = 640, episodes: int = 200) -> dict:
     """Steps/s for single and vector env in both mixes, peak memory, and the vector profile's top entries."""
     rng = np.random.default_rng(0)
     rows = {}
     profiles = {}
+    max_steps = TaskRuntime("unheard").task.max_steps
     for mix in ("mix", "sounding"):
         runtime = _runtime(mix == "sounding", episodes)
         _time_vector(runtime, num_envs, 2, rng)  # warm scenes, acoustics, clip caches
-        probe = _time_single(runtime, 20, rng)
-        single_steps = max(20, int(probe * seconds_per_case))
+        single_steps = 4 * max_steps if mix == "mix" else sounding_steps
         rows[f"single_{mix}"] = _time_single(runtime, single_steps, rng)
-        probe = _time_vector(runtime, num_envs, 2, rng)
-        vector_steps = max(3, int(probe * seconds_per_case / num_envs))
+        vector_steps = max_steps if mix == "mix" else max(2, sounding_steps // num_envs)
         profiles[mix] = cProfile.Profile()
         rows[f"vector_{mix}"] = _time_vector(runtime, num_envs, vector_steps, rng, profiles[mix])
     rows["peak_memory_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

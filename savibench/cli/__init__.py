@@ -11,6 +11,7 @@ from rich.console import Console
 from savibench import __version__
 from savibench.cli import bench, catalog, leaderboard, plot, scenes, sounds
 from savibench.cli.evaluate import eval_command
+from savibench.cli.train import train_command
 from savibench.errors import SavibenchError
 
 app = typer.Typer(
@@ -26,6 +27,7 @@ app.add_typer(catalog.episodes_app, name="episodes")
 app.add_typer(catalog.tasks_app, name="tasks")
 app.add_typer(catalog.agents_app, name="agents")
 app.command("eval")(eval_command)
+app.command("train")(train_command)
 app.add_typer(leaderboard.app, name="leaderboard")
 app.add_typer(plot.app, name="plot")
 app.add_typer(bench.app, name="bench")

@@ -75,13 +75,14 @@ def audio(envs: int = typer.Option(16, "--envs", help="Envs in the batch."),
 
 @app.command()
 def env(envs: int = typer.Option(64, "--envs", help="Episodes in the vector env."),
-        seconds: float = typer.Option(3.0, "--seconds", help="Seconds per timed case.")) -> None:
+        sounding_steps: int = typer.Option(640, "--sounding-steps", help="Steps timed in the all-sounding case.")
+        ) -> None:
     """Steps/s with random actions: single vs vector env, unheard mix vs all steps sounding; peak memory."""
     from savibench.bench.env_bench import run_env_bench
 
     _single_thread()
     with console.status("timing env steps (builds test scenes on first use)"):
-        r = run_env_bench(num_envs=envs, seconds_per_case=seconds)
+        r = run_env_bench(num_envs=envs, sounding_steps=sounding_steps)
     table = Table("case", "steps/s", title=f"env stepping, random actions, 1 core, vector env of {envs}")
     for key in ("single_mix", "vector_mix", "single_sounding", "vector_sounding"):
         table.add_row(key.replace("_", " "), f"{r[key]:,.0f}")

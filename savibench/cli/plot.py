@@ -7,6 +7,8 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
+from savibench.cli.train import plot_training_command
+
 app = typer.Typer(help="Figures from results files: success vs silence, an episode's trajectory.",
                   no_args_is_help=True)
 console = Console()
@@ -29,3 +31,6 @@ def trajectory(results: Path = typer.Option(..., "--results", help="Results file
     from savibench.plots import plot_trajectory
 
     console.print(f"wrote {plot_trajectory(results, episode, out)}")
+
+
+app.command("training")(plot_training_command)

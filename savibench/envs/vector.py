@@ -19,6 +19,29 @@ from savibench.envs.spaces import ACTION_SPACE, observation_space
 from savibench.errors import SavibenchError
 
 
+def stack_infos(infos: list[dict]) -> dict:
+    """Per-env info dicts -> gymnasium's vector layout: arrays per key plus a ``_key`` mask of presence.
+
+    Nested dicts are stacked the same way; numbers become numeric arrays where every env has them,
+    everything else an object array (what ``VectorEnv._add_info`` builds, in one pass per key).
+    """
+    keys = list(dict.fromkeys(k for info in infos for k in info))
+    stacked: dict = {}
+    for key in keys:
+        present = np.array([key in info for info in infos])
+        values = [info.get(key) for info in infos]
+        if all(isinstance(v, dict) for v, p in zip(values, present, strict=True) if p):
+            stacked[key] = stack_infos([v if isinstance(v, dict) else {} for v in values])
+        elif present.all() and all(isinstance(v, int | float | bool | np.number) for v in values):
+            stacked[key] = np.array(values)
+        else:
+            array = np.empty(len(values), dtype=object)
+            array[:] = values
+            stacked[key] = array
+        stacked[f"_{key}"] = present
+    return stacked
+
+
 class BatchedAudioNavEnv(VectorEnv):
     """N episodes of one task stepped together; episodes are drawn with the env's seeded rng."""
 
@@ -55,10 +78,7 @@ class BatchedAudioNavEnv(VectorEnv):
                 self.batch.reset_env(i, self.runtime.episode(ids[i]))
             else:
                 self._draw(i)
-        infos: dict = {}
-        for i in range(self.num_envs):
-            infos = self._add_info(infos, self.batch.info(i), i)
-        return self.batch.observations(), infos
+        return self.batch.observations(), stack_infos([self.batch.info(i) for i in range(self.num_envs)])
 
     def step(self, actions):
         """Step all N episodes; ended ones restart at once (SAME_STEP autoreset)."""
@@ -67,14 +87,12 @@ class BatchedAudioNavEnv(VectorEnv):
             raise SavibenchError(f"actions must be {self.num_envs} integers in 0..3, got {actions.tolist()!r}.")
         rewards, terminated, truncated, step_infos = self.batch.step(actions)
         ended = np.nonzero(terminated | truncated)[0]
-        infos: dict = {}
+        finals: list[dict] = [{} for _ in range(self.num_envs)]
         if len(ended):
             final_obs = self.batch.observations(list(ended))
             for k, i in enumerate(ended):
-                infos = self._add_info(infos, {"final_obs": {key: v[k] for key, v in final_obs.items()},
-                                               "final_info": step_infos[i]}, i)
+                finals[i] = {"final_obs": {key: v[k] for key, v in final_obs.items()}, "final_info": step_infos[i]}
                 self._draw(int(i))
                 step_infos[i] = self.batch.info(int(i))
-        for i in range(self.num_envs):
-            infos = self._add_info(infos, step_infos[i], i)
+        infos = stack_infos([{**info, **final} for info, final in zip(step_infos, finals, strict=True)])
         return self.batch.observations(), rewards, terminated, truncated, infos
