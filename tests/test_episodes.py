@@ -9,13 +9,13 @@ from collections import deque
 import numpy as np
 import pytest
 
+from savibench.envs.runtime import TaskRuntime
 from savibench.episodes import (
     Episode,
     fewest_actions,
     generate_episodes,
     load_episodes,
     save_episodes,
-    scene_episodes,
 )  # fmt: skip
 from savibench.errors import SavibenchError
 from savibench.sim.scene import build_scene
@@ -41,18 +41,22 @@ def _bfs_actions(scene, start, heading, goals) -> int:
     raise AssertionError("unreachable")
 
 
-def test_episode_rules_and_n_star(nav_scene):
-    episodes = scene_episodes(nav_scene, 60, np.random.default_rng(0), distractors=["beep_1", "horn_2"])
-    for e in episodes:
-        assert e.geodesic_distance > 4.0
+def test_episode_rules_and_n_star_on_every_distractor_test_episode():
+    runtime = TaskRuntime("distractor")  # the 1000 test episodes, each with a distractor
+    assert len(runtime.episodes) == 1000
+    for e in runtime.episodes:
+        scene = runtime.scene(e.scene_id, views=False)
+        assert e.view_points
         vps = list(e.view_points)
-        nearest = vps[int(np.argmin(nav_scene.distances[e.start_node, vps]))]
-        euclid = np.linalg.norm(nav_scene.node_positions[e.start_node] - nav_scene.node_positions[nearest])
+        assert e.geodesic_distance == pytest.approx(scene.distances[e.start_node, vps].min())
+        assert e.geodesic_distance > 4.0
+        nearest = vps[int(np.argmin(scene.distances[e.start_node, vps]))]
+        euclid = np.linalg.norm(scene.node_positions[e.start_node] - scene.node_positions[nearest])
         assert e.geodesic_distance > 1.1 * euclid
         assert 5 <= e.duration <= 500
-        assert e.view_points
-        assert nav_scene.distances[e.distractor_position_index, vps].min() >= 3.0
-        assert e.num_action == _bfs_actions(nav_scene, e.start_node, e.start_heading, set(vps))
+        assert scene.distances[e.distractor_position_index, vps].min() >= 3.0
+        assert e.distractor_sound_id in runtime.bank.distractor_names("test")
+        assert e.num_action == _bfs_actions(scene, e.start_node, e.start_heading, set(vps))
 
 
 def test_fewest_actions_is_one_on_goal(nav_scene):
