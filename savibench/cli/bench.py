@@ -90,3 +90,30 @@ def env(envs: int = typer.Option(64, "--envs", help="Episodes in the vector env.
     console.print(table)
     for mix, top in r["top"].items():
         console.print(f"where the vector {mix} time goes: " + ", ".join(f"{name} {share:.0%}" for name, share in top))
+
+
+@app.command()
+def train(agent: str = typer.Option("chen", "--agent", help="Learning agent plugin."),
+          preset: str = typer.Option("cpu", "--preset", help="Training preset: cpu or paper."),
+          envs: int = typer.Option(16, "--envs", help="Envs in the rollout."),
+          episodes: int = typer.Option(4, "--episodes", help="Train episodes (one train scene each, up to 59)."),
+          updates: int = typer.Option(3, "--updates", help="Timed PPO updates (after 2 warm-up updates)."),
+          threads: int = typer.Option(2, "--threads", help="Torch threads (cores).")) -> None:
+    """End-to-end training steps/s (env + rollout + update), time shares, peak memory, FLOPs per step vs peak."""
+    from savibench.bench.train_bench import run_train_bench
+
+    with console.status(f"timing {agent} training updates, {preset} preset (builds train scenes on first use)"):
+        r = run_train_bench(agent=agent, preset=preset, num_envs=envs, episodes=episodes, updates=updates,
+                            threads=threads)
+    table = Table("figure", "value", title=f"{agent} training, {preset} preset, {envs} envs x {r['rollout_steps']} "
+                  f"steps per update, {episodes} train episodes, {threads} threads")
+    table.add_row("end-to-end steps/s", f"{r['steps_per_second']:,.0f}")
+    for name, label in (("env", "env stepping"), ("act", "policy in rollout"), ("update", "PPO update")):
+        table.add_row(f"time in {label}", f"{r['shares'][name]:.0%}")
+    table.add_row("policy parameters", f"{r['parameters']:,}")
+    table.add_row("policy MFLOP per env step", f"{r['flops_per_step'] / 1e6:.1f}")
+    table.add_row("achieved GFLOP/s (whole loop / in policy)", f"{r['achieved_gflops']:.2f} / {r['policy_gflops']:.2f}")
+    table.add_row("matmul peak GFLOP/s", f"{r['matmul_peak_gflops']:.1f}")
+    table.add_row("peak memory (MB)", f"{r['peak_memory_mb']:,.0f}")
+    console.print(table)
+    console.print("where one update's time goes: " + ", ".join(f"{name} {share:.0%}" for name, share in r["top"]))
