@@ -24,7 +24,7 @@ from savibench.episodes import (
     save_episodes,
 )  # fmt: skip
 from savibench.errors import SavibenchError
-from savibench.sim import acoustics
+from savibench.sim.acoustics import SceneAcoustics
 from savibench.sim.audio import AudioRenderer
 from savibench.sim.presets import check_split
 from savibench.sim.scene import Scene, load_scene_by_id, navigation_scene, parse_scene_id
@@ -66,6 +66,7 @@ class TaskRuntime:
         self.by_id = {e.episode_id: e for e in self.episodes}
         self.scenes: dict[str, Scene] = {}
         self._navigation_scenes: dict[str, Scene] = {}
+        self._acoustics: dict[str, SceneAcoustics] = {}
         self.audio = AudioRenderer(rir_for=self.rir)
 
     @property
@@ -129,8 +130,18 @@ class TaskRuntime:
         An attacker's key carries its gain as a fifth element, which scales the RIR.
         """
         scene_id, source, node, heading, *gain = key
-        rir = acoustics.binaural_rir(self.scene(scene_id), source, node, heading)
+        rir = self.acoustics(scene_id).rir(source, node, heading)
         return rir * gain[0] if gain else rir
+
+    def acoustics(self, scene_id: str) -> SceneAcoustics:
+        """The acoustic precomputation of a scene, loaded (or built and cached) once per runtime.
+
+        Kept for every scene the task touches (about 0.3 MB each): training draws episodes from all
+        59 train homes at once, so a small shared LRU would rebuild them over and over.
+        """
+        if scene_id not in self._acoustics:
+            self._acoustics[scene_id] = SceneAcoustics.load(self.scene(scene_id))
+        return self._acoustics[scene_id]
 
     def clip_ids(self, episode: Episode) -> tuple[str, str | None]:
         """Clip ids (registered on first use) of an episode's target and static distractor sounds.
