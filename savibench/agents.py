@@ -25,6 +25,22 @@ The protocol, batched over the envs of one evaluation::
             ``observations`` are batched in the order of ``env_indices`` (B, ...); ``privileged``
             holds, per slot, only the declared keys of info["privileged"].'''
 
+An agent with ``trains = True`` also provides what ``savibench train`` needs (subclassing
+:class:`savibench.train.agent.LearnedAgent` gives all of it but ``build_policy``)::
+
+        perfect_stopping = False               # trained and evaluated with the evaluator's perfect stopping
+
+        @classmethod
+        def build_policy(cls, preset: str) -> savibench.train.policy.RecurrentActorCritic:
+            '''A fresh policy with training preset ``preset``'s sizes ("cpu" or "paper"); it reads the
+            declared observation keys and privileged keys as tensors (B, ...).'''
+        @classmethod
+        def from_policy(cls, policy, training_steps: int | None = None) -> "MyAgent":
+            '''An agent acting with an in-memory policy (validation during training).'''
+
+    and ``__init__(checkpoint)`` loads the checkpoints that training writes
+    (:mod:`savibench.train.checkpoint`, read with ``torch.load(weights_only=True)``).
+
 and, in the plugin's ``pyproject.toml``::
 
     [project.entry-points."savibench.agents"]

@@ -110,6 +110,10 @@ def train(agent: str = typer.Option("chen", "--agent", help="Learning agent plug
     table.add_row("end-to-end steps/s", f"{r['steps_per_second']:,.0f}")
     for name, label in (("env", "env stepping"), ("act", "policy in rollout"), ("update", "PPO update")):
         table.add_row(f"time in {label}", f"{r['shares'][name]:.0%}")
+    shares = r["shares"]
+    table.add_row("steps/s of the env alone", f"{r['steps_per_second'] / max(shares['env'], 1e-9):,.0f}")
+    table.add_row("steps/s of the learner alone (rollout policy + update)",
+                  f"{r['steps_per_second'] / max(shares['act'] + shares['update'], 1e-9):,.0f}")
     table.add_row("policy parameters", f"{r['parameters']:,}")
     table.add_row("policy MFLOP per env step", f"{r['flops_per_step'] / 1e6:.1f}")
     table.add_row("achieved GFLOP/s (whole loop / in policy)", f"{r['achieved_gflops']:.2f} / {r['policy_gflops']:.2f}")

@@ -1,0 +1,54 @@
+"""Chen et al. (AV-Nav, SoundSpaces): RGB-D CNN + audio CNN + GRU actor-critic, trained end to end with PPO.
+
+Model: the RGB-D view and the binaural spectrogram are encoded separately (three convolutions and a
+fully connected layer each, :mod:`savibench.train.encoders`), concatenated, and fed to a GRU whose
+state drives a categorical policy over STOP / FORWARD / LEFT / RIGHT and a value head. It sees no
+pose and keeps no map; it must learn to STOP itself.
+
+Sizes per training preset (``--preset``):
+    paper   conv channels 32-64-32 (vision and audio), 512-wide embeddings, GRU 512 (the paper's)
+    cpu     conv channels 8-16-16, 128-wide embeddings, GRU 128
+Training: SAVi's official PPO settings (:class:`savibench.train.ppo.PPOConfig`); actions are sampled
+per episode slot with a seeded generator (:class:`savibench.train.agent.LearnedAgent`).
+
+    savibench train --agent chen --task unheard --preset cpu --out runs/chen
+    savibench eval --agent chen --checkpoint runs/chen/best.pt --task unheard
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from savibench.train.agent import LearnedAgent
+from savibench.train.encoders import AudioEncoder, NetworkSizes, VisualEncoder, network_sizes
+from savibench.train.policy import RecurrentActorCritic
+
+
+class AudioVisualEncoder(nn.Module):
+    """RGB-D embedding and audio embedding, concatenated."""
+
+    def __init__(self, sizes: NetworkSizes):
+        super().__init__()
+        self.visual = VisualEncoder(sizes)
+        self.audio = AudioEncoder(sizes)
+        self.output_size = self.visual.output_size + self.audio.output_size
+
+    def forward(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """``rgb``, ``depth``, ``spectrogram`` (B, ...) -> (B, output_size)."""
+        return torch.cat([self.visual(inputs["rgb"], inputs["depth"]), self.audio(inputs["spectrogram"])], dim=-1)
+
+
+class ChenAgent(LearnedAgent):
+    """AV-Nav: audio-visual GRU actor-critic."""
+
+    name = "chen"
+    version = "1.0"
+    observation_keys: tuple[str, ...] = ("rgb", "depth", "spectrogram")
+    privileged_keys: tuple[str, ...] = ()
+
+    @classmethod
+    def build_policy(cls, preset: str) -> RecurrentActorCritic:
+        """A fresh AV-Nav policy with ``preset``'s widths."""
+        sizes = network_sizes(preset)
+        return RecurrentActorCritic(AudioVisualEncoder(sizes), sizes.hidden)

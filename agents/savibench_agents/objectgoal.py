@@ -1,0 +1,56 @@
+"""ObjectGoal RL: RGB-D CNN + the true goal category (one-hot) + GRU actor-critic, no audio.
+
+The SAVi paper's baseline for what vision and the goal's category alone achieve. It reads the
+category from the privileged key ``category`` (``info["privileged"]["category"]``, an index into
+:data:`savibench.sim.semantics.CATEGORIES`) on every task, and is trained and evaluated with
+*perfect stopping*: the evaluator issues STOP for it on a goal view point (``--perfect-stopping``),
+so it only has to get there. Both are privileged; results files and leaderboards say so.
+
+Sizes per training preset (``--preset``):
+    paper   conv channels 32-64-32, 512-wide visual embedding, GRU 512 (the paper's)
+    cpu     conv channels 8-16-16, 128-wide visual embedding, GRU 128
+Training: SAVi's official PPO settings (:class:`savibench.train.ppo.PPOConfig`).
+
+    savibench train --agent objectgoal --task unheard --preset cpu --out runs/objectgoal
+    savibench eval --agent objectgoal --checkpoint runs/objectgoal/best.pt --task unheard --perfect-stopping
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from savibench.sim.semantics import CATEGORIES
+from savibench.train.agent import LearnedAgent
+from savibench.train.encoders import NetworkSizes, VisualEncoder, network_sizes
+from savibench.train.policy import RecurrentActorCritic
+
+
+class CategoryVisualEncoder(nn.Module):
+    """RGB-D embedding concatenated with the goal category's one-hot."""
+
+    def __init__(self, sizes: NetworkSizes):
+        super().__init__()
+        self.visual = VisualEncoder(sizes)
+        self.output_size = self.visual.output_size + len(CATEGORIES)
+
+    def forward(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """``rgb``, ``depth`` (B, ...) and ``category`` (B,) indices -> (B, output_size)."""
+        category = nn.functional.one_hot(inputs["category"].long(), len(CATEGORIES)).float()
+        return torch.cat([self.visual(inputs["rgb"], inputs["depth"]), category], dim=-1)
+
+
+class ObjectGoalAgent(LearnedAgent):
+    """Vision plus the true category, with perfect stopping."""
+
+    name = "objectgoal"
+    version = "1.0"
+    observation_keys: tuple[str, ...] = ("rgb", "depth")
+    privileged_keys: tuple[str, ...] = ("category",)
+    perfect_stopping = True
+
+    @classmethod
+    def build_policy(cls, preset: str) -> RecurrentActorCritic:
+        """A fresh ObjectGoal policy with ``preset``'s widths."""
+        sizes = network_sizes(preset)
+        return RecurrentActorCritic(CategoryVisualEncoder(sizes), sizes.hidden)

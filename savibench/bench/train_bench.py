@@ -1,0 +1,85 @@
+"""Benchmark: end-to-end training throughput (env + rollout + PPO update) of a learning agent.
+
+It runs real training updates on the task's train split in a scratch run directory, after warm-up
+updates that load scenes and fill the acoustic caches, and reports: env steps per second over whole
+updates, the share of time in the env, in the policy during the rollout and in the PPO update; peak
+memory; the FLOPs the policy spends per env step (rollout forward plus the update's forward and
+backward passes, counted with ``torch.utils.flop_counter.FlopCounterMode``), and what that amounts
+to in GFLOP/s against a measured matmul peak on the same threads.
+"""
+
+from __future__ import annotations
+
+import cProfile
+import pstats
+import resource
+import tempfile
+import time
+
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from savibench.train.trainer import TrainConfig, Trainer
+
+MATMUL_SIZE = 2048
+
+
+def matmul_peak_gflops(threads: int, repeats: int = 8) -> float:
+    """Measured float32 GFLOP/s of a large square ``torch.matmul`` on ``threads`` threads (best of the repeats)."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    a, b = torch.randn(MATMUL_SIZE, MATMUL_SIZE), torch.randn(MATMUL_SIZE, MATMUL_SIZE)
+    torch.matmul(a, b)
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        torch.matmul(a, b)
+        best = min(best, time.perf_counter() - start)
+    torch.set_num_threads(previous)
+    return 2 * MATMUL_SIZE**3 / best / 1e9
+
+
+def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int = 16, episodes: int = 4,
+                    updates: int = 3, warmup: int = 2, threads: int = 2, task: str = "unheard") -> dict:
+    """Time ``updates`` training updates after ``warmup`` ones; see the module docstring for the figures."""
+    torch.set_num_threads(threads)
+    with tempfile.TemporaryDirectory(prefix="savibench-train-bench-") as run_dir:
+        config = TrainConfig(agent=agent, task=task, preset=preset, num_envs=num_envs, episodes=episodes,
+                             val_every=0, steps=10**12)
+        trainer = Trainer(config, run_dir)
+        trainer.start_envs()
+        for _ in range(warmup):
+            trainer.train_update()
+        records, elapsed, steps_before = [], 0.0, trainer.steps
+        for _ in range(updates):
+            start = time.perf_counter()
+            records.append(trainer.train_update())
+            elapsed += time.perf_counter() - start
+        steps = trainer.steps - steps_before
+        with FlopCounterMode(display=False) as counter:
+            trainer.train_update()
+        flops_per_step = counter.get_total_flops() / (trainer.storage.num_envs * trainer.storage.num_steps)
+        profile = cProfile.Profile()
+        profile.enable()
+        trainer.train_update()
+        profile.disable()
+        trainer.env.close()
+    steps_per_second = steps / elapsed
+    shares = {name: sum(r[f"{name}_seconds"] for r in records) / elapsed for name in ("env", "act", "update")}
+    peak = matmul_peak_gflops(threads)
+    achieved = flops_per_step * steps_per_second / 1e9
+    return {"agent": agent, "preset": preset, "num_envs": num_envs, "episodes": episodes, "threads": threads,
+            "rollout_steps": config.ppo.rollout_steps, "steps_per_second": steps_per_second,
+            "shares": shares, "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "flops_per_step": flops_per_step, "achieved_gflops": achieved, "matmul_peak_gflops": peak,
+            "policy_gflops": achieved / max(shares["act"] + shares["update"], 1e-9),
+            "parameters": sum(p.numel() for p in trainer.policy.parameters()), "top": _top(profile)}
+
+
+def _top(profile: cProfile.Profile, count: int = 8) -> list[tuple[str, float]]:
+    """The functions with the most own time during one profiled update (name, share of the total)."""
+    stats = pstats.Stats(profile)
+    total = sum(entry[2] for entry in stats.stats.values()) or 1.0
+    ranked = sorted(stats.stats.items(), key=lambda item: item[1][2], reverse=True)[:count]
+    return [(f"{func[2]} ({func[0].rsplit('/', 1)[-1]}:{func[1]})", own / total)
+            for func, (_, _, own, _, _) in ranked]

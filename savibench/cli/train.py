@@ -1,0 +1,119 @@
+"""``savibench train`` (PPO, or DD-PPO under torchrun) with a live view, and ``savibench plot training``."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from pathlib import Path
+
+import typer
+from rich.console import Console, Group
+from rich.live import Live
+from rich.table import Table
+from rich.text import Text
+
+console = Console()
+
+
+def _percent(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1%}"
+
+
+def _number(value: float | None, digits: int = 3) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+class TrainingView:
+    """The live view: counters, throughput, the latest update's episodes and losses, the latest validation."""
+
+    def __init__(self, title: str, total_steps: int):
+        self.title, self.total_steps = title, total_steps
+        self.train: dict = {}
+        self.val: dict = {}
+        self.started = time.perf_counter()
+
+    def add(self, record: dict) -> None:
+        """Take a train or val record from the trainer."""
+        if record["kind"] == "val":
+            self.val = record
+        else:
+            self.train = record
+
+    def __rich__(self) -> Group:
+        r = self.train
+        if not r:
+            return Group(Text(f"{self.title}: building scenes and episodes, then the first rollout "
+                              f"({time.perf_counter() - self.started:.0f} s)"))
+        remaining = (self.total_steps - r["steps"]) / max(r["steps_per_second"], 1e-9)
+        rows = [("steps", f"{r['steps']:,} / {self.total_steps:,}", "success", _percent(r["success"])),
+                ("steps/s", f"{r['steps_per_second']:,.0f}", "SPL", _percent(r["spl"])),
+                ("updates", str(r["update"]), "episode reward", _number(r["reward"], 2)),
+                ("episodes", f"{r['episodes']:,}", "policy loss", _number(r["policy_loss"])),
+                ("val success", _percent(self.val.get("val_success")), "value loss", _number(r["value_loss"])),
+                ("val SPL", _percent(self.val.get("val_spl")), "entropy", _number(r["entropy"]))]
+        table = Table(title=self.title, show_header=False)
+        for row in rows:
+            table.add_row(*row)
+        split = f"env {r['env_seconds']:.1f} s, policy {r['act_seconds']:.1f} s, update {r['update_seconds']:.1f} s"
+        return Group(table, Text(f"last update: {split}; about {remaining / 3600:.1f} h to go at this rate"))
+
+
+def train_command(
+    agent: str = typer.Option(..., "--agent", help="Learning agent plugin (see `savibench agents list`)."),
+    task: str = typer.Option("unheard", "--task", help="Task name or TOML path; training uses its train split."),
+    preset: str = typer.Option("cpu", "--preset", help="Training preset: cpu (lean networks) or paper (the "
+                               "paper's widths); sets network sizes and the default budget."),
+    steps: int = typer.Option(None, "--steps", help="Total env steps over all workers (default: the preset's)."),
+    envs: int = typer.Option(None, "--envs", help="Envs per worker (default: the preset's)."),
+    seed: int = typer.Option(0, "--seed", help="Seeds weights, action sampling, minibatch order, episode draws."),
+    out: Path = typer.Option(..., "--out", help="Run directory: run.json, metrics.jsonl, checkpoint.pt, best.pt."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its last checkpoint (its "
+                                "saved settings are used; --steps may raise the budget)."),
+    episodes: int = typer.Option(None, "--episodes", help="Train-split episodes to generate (default: the task "
+                                 "preset's count; fewer build fewer scenes)."),
+    val_every: int = typer.Option(None, "--val-every", help="Updates between validation runs, 0 for none "
+                                  "(default: the preset's)."),
+    val_episodes: int = typer.Option(None, "--val-episodes", help="Val-split episodes per validation run."),
+    device: str = typer.Option("cpu", "--device", help="Torch device of the policy (cpu, cuda)."),
+) -> None:
+    """Train a learning agent with PPO; under `torchrun --nproc_per_node=P` with DD-PPO over P workers."""
+    from savibench.train.distributed import Workers
+    from savibench.train.trainer import TrainConfig, Trainer
+
+    config = TrainConfig(agent=agent, task=task, preset=preset, steps=steps, num_envs=envs, seed=seed,
+                         episodes=episodes, val_every=val_every, val_episodes=val_episodes, device=device)
+    workers = Workers.from_environment(device)
+    try:
+        trainer = Trainer(config, out, resume=resume, workers=workers)
+        resolved = trainer.config
+        title = (f"{agent} on {trainer.task_name} ({resolved.preset} preset, {workers.world_size} worker"
+                 f"{'s' if workers.distributed else ''} x {resolved.num_envs} envs, seed {resolved.seed})")
+        view = TrainingView(title, resolved.steps)
+        main = workers.is_main
+        if trainer.steps >= resolved.steps:
+            if main:
+                console.print(f"{out} is already trained to {trainer.steps:,} steps; raise --steps to continue it.")
+            return
+        if trainer.update and main:
+            console.print(f"resuming {out} after update {trainer.update} ({trainer.steps:,} steps)")
+        quiet = not main or bool(os.environ.get("SAVIBENCH_NO_PROGRESS"))
+        with contextlib.nullcontext() if quiet else Live(view, console=console, refresh_per_second=2):
+            trainer.run(on_record=view.add)
+        if main:
+            if quiet:
+                console.print(view.__rich__())
+            console.print(f"wrote {out / 'checkpoint.pt'}, {out / 'metrics.jsonl'}"
+                          + (f", {out / 'best.pt'}" if (out / "best.pt").exists() else ""))
+    finally:
+        workers.close()
+
+
+def plot_training_command(
+    run_dir: Path = typer.Argument(..., help="Run directory written by `savibench train --out RUN_DIR`."),
+    out: Path = typer.Option(None, "--out", help="PNG to write (default RUN_DIR/training.png)."),
+) -> None:
+    """Learning curves of a training run: success, SPL, reward, losses, entropy, throughput."""
+    from savibench.train.curves import plot_training
+
+    console.print(f"wrote {plot_training(run_dir, out)}")

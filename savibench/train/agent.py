@@ -1,0 +1,90 @@
+"""The inference side every learned agent plugin shares: a trained policy acting in batched env slots.
+
+A learned agent subclasses :class:`LearnedAgent`, sets the Agent protocol's attributes and
+implements ``build_policy(preset)``; the training extension of the protocol (see
+:mod:`savibench.agents`) is then complete. Actions are *sampled* from the policy, as habitat's
+evaluation does, with one ``torch.Generator`` per env slot seeded in ``begin_episode``: an episode's
+actions depend only on its seed, never on which episodes share the batch (up to float rounding of
+batched matrix products, which can move a sample only when its uniform draw falls within ~1e-7 of
+a probability boundary).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from savibench.errors import SavibenchError
+from savibench.train.checkpoint import load_checkpoint
+from savibench.train.policy import RecurrentActorCritic, policy_inputs
+
+
+class LearnedAgent(ABC):
+    """An agent whose policy is a :class:`RecurrentActorCritic` trained by ``savibench train``."""
+
+    name: str
+    version: str
+    observation_keys: tuple[str, ...]
+    privileged_keys: tuple[str, ...] = ()
+    trains = True
+    default_checkpoint: str | None = None
+    perfect_stopping = False  # trained (and meant to be evaluated) with the evaluator's perfect stopping
+
+    @classmethod
+    @abstractmethod
+    def build_policy(cls, preset: str) -> RecurrentActorCritic:
+        """A freshly initialised policy with training preset ``preset``'s network sizes."""
+
+    @classmethod
+    def from_policy(cls, policy: RecurrentActorCritic, training_steps: int | None = None) -> LearnedAgent:
+        """An agent acting with an in-memory ``policy`` (validation during training)."""
+        return cls(policy=policy, training_steps=training_steps)
+
+    def __init__(self, checkpoint: str | None = None, policy: RecurrentActorCritic | None = None,
+                 training_steps: int | None = None):
+        if policy is None:
+            policy, training_steps = self._load(checkpoint or self.default_checkpoint)
+        self.policy = policy
+        self.training_steps = training_steps
+        self._hidden: dict[int, torch.Tensor] = {}
+        self._generators: dict[int, torch.Generator] = {}
+
+    def _load(self, checkpoint: str | None) -> tuple[RecurrentActorCritic, int]:
+        if checkpoint is None:
+            raise SavibenchError(f"agent {self.name!r} has no shipped checkpoint; train one with `savibench train "
+                                 f"--agent {self.name} --task TASK --out RUN_DIR` and pass --checkpoint "
+                                 "RUN_DIR/best.pt.")
+        payload = load_checkpoint(checkpoint, agent=self.name)
+        policy = self.build_policy(payload["preset"])
+        try:
+            policy.load_state_dict(payload["policy"])
+        except (RuntimeError, KeyError) as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise SavibenchError(f"checkpoint {str(Path(checkpoint))!r} does not fit agent {self.name!r} "
+                                 f"{self.version} ({first}); pass a checkpoint trained with this version.") from None
+        return policy.eval(), int(payload["steps"])
+
+    def begin_episode(self, env_index: int, seed: int) -> None:
+        """Clear slot ``env_index``'s memory and seed its action sampling for a new episode."""
+        self._hidden[env_index] = self.policy.initial_state(1)[0]
+        self._generators[env_index] = torch.Generator().manual_seed(seed)
+
+    @torch.inference_mode()
+    def act(self, env_indices: list[int], observations: dict[str, np.ndarray], privileged: list[dict]) -> np.ndarray:
+        """One sampled action per listed slot, from one batched forward pass of the policy."""
+        facts = {key: np.array([p[key] for p in privileged]) for key in self.privileged_keys}
+        device = self.policy.critic.weight.device
+        inputs = {key: value.to(device) for key, value in
+                  policy_inputs(observations, facts, self.observation_keys, self.privileged_keys).items()}
+        hidden = torch.stack([self._hidden[i] for i in env_indices])
+        logits, _, hidden = self.policy({key: value.unsqueeze(0) for key, value in inputs.items()}, hidden,
+                                        torch.ones(1, len(env_indices), device=device))
+        probabilities = torch.softmax(logits[0], dim=-1).cpu()
+        actions = np.empty(len(env_indices), dtype=np.int64)
+        for k, slot in enumerate(env_indices):
+            actions[k] = torch.multinomial(probabilities[k], 1, generator=self._generators[slot]).item()
+            self._hidden[slot] = hidden[k]
+        return actions

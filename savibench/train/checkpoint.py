@@ -1,0 +1,62 @@
+"""Training checkpoints: one file with everything needed to resume a run or to evaluate its policy.
+
+A checkpoint is a dict of tensors, numbers, strings, lists and dicts only, so it loads with
+``torch.load(weights_only=True)`` and never runs code from the file. It is written atomically
+(temporary file + rename), so a kill during a write leaves the previous checkpoint intact::
+
+    format, format_version      "savibench-train-checkpoint", 1
+    agent, agent_version        the agent plugin it trains
+    task, preset                task name, training preset (network widths)
+    config                      the resolved TrainConfig as a dict
+    update, steps, episodes     counters after the update it was written at
+    wall_seconds, world_size    training time so far, number of DD-PPO workers
+    policy, optimizer           state dicts
+    rng                         per worker: numpy bit-generator state, torch sampling generator state
+    best_val_spl                best validation SPL so far (NaN before the first validation)
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import torch
+
+from savibench.errors import SavibenchError
+from savibench.sim.cache import atomic_write_bytes
+from savibench.train import BEST_NAME, CHECKPOINT_NAME
+
+FORMAT = "savibench-train-checkpoint"
+FORMAT_VERSION = 1
+
+
+def save_checkpoint(path: Path, payload: dict) -> None:
+    """Write ``payload`` atomically to ``path``."""
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    atomic_write_bytes(Path(path), buffer.getvalue())
+
+
+def load_checkpoint(path: str | Path, agent: str | None = None) -> dict:
+    """A checkpoint file (or a run directory's latest), checked to be one, and of ``agent`` if given."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / CHECKPOINT_NAME
+    if not path.is_file():
+        raise SavibenchError(f"checkpoint {str(path)!r} does not exist; pass a file written by `savibench train` "
+                             f"(RUN_DIR/{CHECKPOINT_NAME} or RUN_DIR/{BEST_NAME}).")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for a truncated or foreign file; all mean unreadable
+        raise SavibenchError(f"checkpoint {str(path)!r} cannot be read ({type(exc).__name__}); it is truncated or "
+                             "not a torch file: pass another checkpoint or train again.") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise SavibenchError(f"checkpoint {str(path)!r} is not a savibench training checkpoint (no "
+                             f"format {FORMAT!r}); pass a file written by `savibench train`.")
+    if payload.get("format_version") != FORMAT_VERSION:
+        raise SavibenchError(f"checkpoint {str(path)!r} has format_version {payload.get('format_version')!r}, "
+                             f"expected {FORMAT_VERSION}; train it again with this savibench.")
+    if agent is not None and payload.get("agent") != agent:
+        raise SavibenchError(f"checkpoint {str(path)!r} was trained for agent {payload.get('agent')!r}, not "
+                             f"{agent!r}; pass a checkpoint of {agent!r}.")
+    return payload

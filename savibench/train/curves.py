@@ -1,0 +1,94 @@
+"""Learning curves of a training run (matplotlib, headless), from its ``metrics.jsonl``.
+
+Six panels against env steps: success and SPL (training episodes, smoothed over updates, with the
+validation points on top), episode reward, the PPO losses, the policy entropy, and throughput.
+A training curve point is the mean over the episodes that ended in that update; updates in which
+no episode ended leave a gap.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from savibench.errors import SavibenchError  # noqa: E402
+from savibench.train import METRICS_FILE  # noqa: E402
+
+
+def read_metrics(run_dir: str | Path) -> tuple[list[dict], list[dict]]:
+    """The train and val records of a run directory's ``metrics.jsonl``."""
+    path = Path(run_dir) / METRICS_FILE
+    if not path.is_file():
+        raise SavibenchError(f"{str(run_dir)!r} has no {METRICS_FILE}; pass a run directory written by "
+                             "`savibench train --out RUN_DIR`.")
+    records = []
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        if line.strip():
+            try:
+                records.append(json.loads(line))
+            except json.JSONDecodeError:
+                raise SavibenchError(f"{path}: line {number} is not JSON; the file was edited or truncated.") from None
+    train = [r for r in records if r.get("kind") == "train"]
+    if not train:
+        raise SavibenchError(f"{path} holds no training updates yet; plot it after the first update.")
+    return train, [r for r in records if r.get("kind") == "val"]
+
+
+def _series(records: list[dict], key: str) -> tuple[np.ndarray, np.ndarray]:
+    steps = np.array([r["steps"] for r in records], dtype=float)
+    values = np.array([np.nan if r.get(key) is None else r[key] for r in records], dtype=float)
+    return steps, values
+
+
+def smoothed(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing mean over ``window`` points, ignoring NaN (NaN where the whole window is NaN)."""
+    present = ~np.isnan(values)
+    sums = np.cumsum(np.where(present, values, 0.0))
+    counts = np.cumsum(present)
+    sums[window:] = sums[window:] - sums[:-window]
+    counts[window:] = counts[window:] - counts[:-window]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+
+
+def plot_training(run_dir: str | Path, out: str | Path | None = None) -> Path:
+    """Write the run's learning curves (PNG, default ``RUN_DIR/training.png``); returns the path."""
+    train, val = read_metrics(run_dir)
+    out = Path(out) if out is not None else Path(run_dir) / "training.png"
+    window = max(1, len(train) // 20)
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7), dpi=120)
+    panels = [("success", "Success (%)", 100), ("spl", "SPL (%)", 100), ("reward", "episode reward", 1)]
+    for ax, (key, label, scale) in zip(axes[0], panels, strict=True):
+        steps, values = _series(train, key)
+        ax.plot(steps, values * scale, color="tab:blue", alpha=0.25, linewidth=0.8)
+        ax.plot(steps, smoothed(values, window) * scale, color="tab:blue", label=f"train (mean of {window})")
+        if val and key != "reward":
+            val_steps, val_values = _series(val, f"val_{key}")
+            ax.plot(val_steps, val_values * scale, "o-", color="tab:orange", label="val")
+        ax.set_title(label)
+        ax.legend(fontsize=8)
+    for key, color in (("policy_loss", "tab:red"), ("value_loss", "tab:green")):
+        steps, values = _series(train, key)
+        axes[1, 0].plot(steps, values, color=color, label=key.replace("_", " "))
+    axes[1, 0].set_title("PPO losses")
+    axes[1, 0].legend(fontsize=8)
+    for ax, key, title in ((axes[1, 1], "entropy", "policy entropy (nats)"),
+                           (axes[1, 2], "steps_per_second", "env steps / s")):
+        steps, values = _series(train, key)
+        ax.plot(steps, values, color="tab:purple")
+        ax.set_title(title)
+    for ax in axes.flat:
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"training run {Path(run_dir).resolve().name}")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out

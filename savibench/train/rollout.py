@@ -1,0 +1,98 @@
+"""Rollout storage: up to T steps of N envs, GAE returns, and recurrent minibatches split by env.
+
+Everything is time-major (T, N, ...). ``masks[t]`` is 0 where the input at step t is the first of
+a new episode (the previous one ended at t - 1), so the GRU state is zeroed there and no value
+is bootstrapped across the boundary. Truncated episodes are treated like terminated ones, as in
+habitat's PPO. A minibatch holds every stored step of a subset of the envs, so the GRU can be
+replayed from the state it had at the start of the rollout.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+
+@dataclass
+class Minibatch:
+    """Every stored step of some envs: inputs (T, n, ...), state at step 0 (n, H), the rest (T, n)."""
+
+    inputs: dict[str, torch.Tensor]
+    hidden: torch.Tensor
+    masks: torch.Tensor
+    actions: torch.Tensor
+    old_log_probs: torch.Tensor
+    old_values: torch.Tensor
+    returns: torch.Tensor
+    advantages: torch.Tensor
+
+
+class RolloutStorage:
+    """One rollout; filled step by step with :meth:`insert`, then :meth:`compute_returns`."""
+
+    def __init__(self, num_steps: int, inputs: dict[str, torch.Tensor], hidden: torch.Tensor):
+        """``inputs`` (N, ...) are the first step's; ``hidden`` (N, H) the GRU state before it."""
+        num_envs, device = hidden.shape[0], hidden.device
+        self.num_steps, self.num_envs = num_steps, num_envs
+        self.inputs = {key: torch.zeros(num_steps + 1, *value.shape, dtype=value.dtype, device=device)
+                       for key, value in inputs.items()}
+        for key, value in inputs.items():
+            self.inputs[key][0].copy_(value)
+        self.initial_hidden = hidden.clone()
+        self.masks = torch.zeros(num_steps + 1, num_envs, device=device)  # the first inputs start new episodes
+        self.actions = torch.zeros(num_steps, num_envs, dtype=torch.long, device=device)
+        self.log_probs = torch.zeros(num_steps, num_envs, device=device)
+        self.values = torch.zeros(num_steps + 1, num_envs, device=device)
+        self.rewards = torch.zeros(num_steps, num_envs, device=device)
+        self.returns = torch.zeros(num_steps, num_envs, device=device)
+        self.advantages = torch.zeros(num_steps, num_envs, device=device)
+        self.steps = 0
+
+    def current(self) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        """The inputs (N, ...) and masks (N,) the policy acts on next."""
+        return {key: value[self.steps] for key, value in self.inputs.items()}, self.masks[self.steps]
+
+    def insert(self, actions: torch.Tensor, log_probs: torch.Tensor, values: torch.Tensor, rewards: torch.Tensor,
+               next_inputs: dict[str, torch.Tensor], next_masks: torch.Tensor) -> None:
+        """Record one step: what was done on the current inputs, and the inputs it led to."""
+        t = self.steps
+        self.actions[t], self.log_probs[t], self.values[t], self.rewards[t] = actions, log_probs, values, rewards
+        for key, value in next_inputs.items():
+            self.inputs[key][t + 1].copy_(value)
+        self.masks[t + 1] = next_masks
+        self.steps += 1
+
+    def compute_returns(self, next_value: torch.Tensor, gamma: float, gae_lambda: float) -> None:
+        """GAE(λ) returns and normalised advantages over the stored steps; ``next_value`` bootstraps the last."""
+        steps = self.steps
+        self.values[steps] = next_value
+        gae = torch.zeros(self.num_envs, device=self.values.device)
+        for t in reversed(range(steps)):
+            keep = self.masks[t + 1]
+            delta = self.rewards[t] + gamma * self.values[t + 1] * keep - self.values[t]
+            gae = delta + gamma * gae_lambda * keep * gae
+            self.returns[t] = gae + self.values[t]
+        advantages = self.returns[:steps] - self.values[:steps]
+        self.advantages[:steps] = (advantages - advantages.mean()) / (advantages.std() + 1e-5)
+
+    def minibatches(self, num_minibatches: int, rng: np.random.Generator) -> Iterator[Minibatch]:
+        """The stored steps split into ``num_minibatches`` groups of whole envs, in an order drawn from ``rng``."""
+        steps = self.steps
+        for group in np.array_split(rng.permutation(self.num_envs), num_minibatches):
+            envs = torch.as_tensor(group, device=self.values.device)
+            yield Minibatch(
+                inputs={key: value[:steps, envs] for key, value in self.inputs.items()},
+                hidden=self.initial_hidden[envs], masks=self.masks[:steps, envs], actions=self.actions[:steps, envs],
+                old_log_probs=self.log_probs[:steps, envs], old_values=self.values[:steps, envs],
+                returns=self.returns[:steps, envs], advantages=self.advantages[:steps, envs])
+
+    def next_rollout(self, hidden: torch.Tensor) -> None:
+        """Start the next rollout from the last stored inputs; ``hidden`` (N, H) is the GRU state before them."""
+        for value in self.inputs.values():
+            value[0].copy_(value[self.steps])
+        self.masks[0] = self.masks[self.steps]
+        self.initial_hidden = hidden.clone()
+        self.steps = 0

@@ -1,0 +1,231 @@
+"""The training stack: PPO learns on a fixed batch, resume restores state, DD-PPO ranks stay identical,
+checkpoints round-trip with weights_only=True, and bad input gives one-line errors.
+
+Runs use one train episode (so one train scene builds), two envs and 16-step rollouts.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import torch
+import torch.distributed as dist
+
+from savibench.errors import SavibenchError
+from savibench.train.checkpoint import load_checkpoint, save_checkpoint
+from savibench.train.curves import plot_training
+from savibench.train.distributed import Workers
+from savibench.train.ppo import PPO, PPOConfig
+from savibench.train.trainer import TrainConfig, Trainer
+
+STEPS_PER_UPDATE = 2 * 16
+
+
+def small_config(agent: str = "chen", updates: int = 3, **overrides) -> TrainConfig:
+    """A run of ``updates`` updates of 2 envs x 16 steps on one train episode."""
+    settings = {"agent": agent, "task": "unheard", "preset": "cpu", "steps": updates * STEPS_PER_UPDATE,
+                "num_envs": 2, "episodes": 1, "val_every": 0, "ppo": PPOConfig(rollout_steps=16), **overrides}
+    return TrainConfig(**settings)
+
+
+def train_records(run_dir) -> list[dict]:
+    lines = (run_dir / "metrics.jsonl").read_text().splitlines()
+    return [json.loads(line) for line in lines]
+
+
+def same_state(a: dict, b: dict) -> bool:
+    """Whether two nested checkpoint payloads hold equal values (tensors compared exactly)."""
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(same_state(a[k], b[k]) for k in a)
+    if isinstance(a, list | tuple):
+        return len(a) == len(b) and all(same_state(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, torch.Tensor):
+        return torch.equal(a, b)
+    return a == b or (a != a and b != b)  # NaN equals NaN here
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    """A finished chen run of 8 updates (256 steps) with a final validation on one val episode."""
+    run_dir = tmp_path_factory.mktemp("chen-run")
+    trainer = Trainer(small_config(updates=8, val_every=100, val_episodes=1), run_dir)
+    trainer.run()
+    return trainer, run_dir
+
+
+def test_training_runs_and_an_update_reduces_the_loss_on_a_fixed_batch(trained_run):
+    trainer, run_dir = trained_run
+    records = train_records(run_dir)
+    train = [r for r in records if r["kind"] == "train"]
+    assert [r["update"] for r in train] == list(range(1, 9)) and train[-1]["steps"] == 8 * STEPS_PER_UPDATE
+    assert all(np.isfinite([r["loss"], r["value_loss"], r["entropy"]]).all() for r in train)
+    assert records[-1]["kind"] == "val" and records[-1]["val_episodes"] == 1
+    assert (run_dir / "best.pt").exists() and (run_dir / "checkpoint.pt").exists()
+    trainer.start_envs()
+    trainer.collect_rollout()
+    (batch,) = trainer.storage.minibatches(1, np.random.default_rng(0))
+    policy_only = PPO(copy.deepcopy(trainer.policy), PPOConfig(rollout_steps=16, value_coef=0.0, entropy_coef=0.0))
+    policy_only.update(trainer.storage, np.random.default_rng(0))
+    before = trainer.ppo.evaluate_loss(trainer.storage)
+    trainer.ppo.update(trainer.storage, np.random.default_rng(0))
+    assert trainer.ppo.evaluate_loss(trainer.storage) < before - 1e-3
+    with torch.no_grad():  # checked from first principles, not with the loss code under test
+        logits, _, _ = policy_only.policy(batch.inputs, batch.hidden, batch.masks)
+        _, values, _ = trainer.policy(batch.inputs, batch.hidden, batch.masks)
+    log_probs = torch.log_softmax(logits, -1).gather(-1, batch.actions.unsqueeze(-1)).squeeze(-1)
+    assert ((log_probs - batch.old_log_probs) * batch.advantages).mean() > 0  # towards better-than-expected actions
+    assert ((values - batch.returns) ** 2).mean() < ((batch.old_values - batch.returns) ** 2).mean()
+    assert plot_training(run_dir).stat().st_size > 10_000
+
+
+def test_checkpoint_round_trips_with_weights_only_and_loads_into_the_agent(trained_run):
+    from savibench_agents.chen import ChenAgent
+
+    _, run_dir = trained_run
+    payload = torch.load(run_dir / "checkpoint.pt", weights_only=True)
+    assert payload["agent"] == "chen" and payload["steps"] == 8 * STEPS_PER_UPDATE and payload["update"] == 8
+    assert payload["optimizer"]["state"] and payload["rng"][0]["numpy"]["bit_generator"] == "PCG64"
+    batched, alone = ChenAgent(checkpoint=str(run_dir / "checkpoint.pt")), ChenAgent(checkpoint=str(run_dir))
+    assert same_state(batched.policy.state_dict(), payload["policy"])
+    assert batched.training_steps == 8 * STEPS_PER_UPDATE
+    rng = np.random.default_rng(0)
+    batched.begin_episode(0, 7)
+    batched.begin_episode(1, 9)
+    alone.begin_episode(0, 7)
+    for _ in range(5):  # slot 0's actions depend on its seed only, not on the batch it is in
+        obs = {"rgb": rng.integers(0, 256, (2, 64, 64, 3), dtype=np.uint8),
+               "depth": rng.random((2, 64, 64, 1), dtype=np.float32),
+               "spectrogram": rng.random((2, 65, 26, 2), dtype=np.float32)}
+        together = batched.act([0, 1], obs, [{}, {}])
+        assert together[0] == alone.act([0], {k: v[:1] for k, v in obs.items()}, [{}])[0]
+
+
+def test_bad_checkpoints_give_one_line_errors(trained_run, tmp_path):
+    from savibench_agents.chen import ChenAgent
+    from savibench_agents.objectgoal import ObjectGoalAgent
+
+    _, run_dir = trained_run
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a checkpoint")
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(2)}, foreign)
+    relabelled = tmp_path / "relabelled.pt"
+    save_checkpoint(relabelled, {**load_checkpoint(run_dir / "checkpoint.pt"), "agent": "objectgoal"})
+    cases = [(lambda: ChenAgent(checkpoint=str(tmp_path / "missing.pt")), "does not exist"),
+             (lambda: ChenAgent(), "has no shipped checkpoint"),
+             (lambda: ChenAgent(checkpoint=str(garbage)), "cannot be read"),
+             (lambda: ChenAgent(checkpoint=str(foreign)), "is not a savibench training checkpoint"),
+             (lambda: ObjectGoalAgent(checkpoint=str(run_dir / "best.pt")), "trained for agent 'chen', not"),
+             (lambda: ObjectGoalAgent(checkpoint=str(relabelled)), "does not fit agent 'objectgoal'")]
+    for make, message in cases:
+        with pytest.raises(SavibenchError, match=message) as caught:
+            make()
+        assert "\n" not in str(caught.value)
+
+
+def test_resume_after_a_kill_continues_from_the_saved_update_with_identical_state(tmp_path):
+    run_dir = tmp_path / "run"
+    trainer = Trainer(small_config(updates=4), run_dir)
+    saved: dict = {}
+
+    def kill_after_the_third_update(record: dict) -> None:
+        if record["update"] == 2:
+            saved.update(trainer.checkpoint())  # the in-memory state the update-2 checkpoint gets
+        if record["update"] == 3:  # its metrics line is written, its checkpoint is not
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        trainer.run(on_record=kill_after_the_third_update)
+    copy = tmp_path / "copy"
+    shutil.copytree(run_dir, copy)
+    resumed = Trainer(small_config(updates=4), run_dir, resume=True)
+    assert resumed.update == 2 and resumed.steps == 2 * STEPS_PER_UPDATE
+    assert same_state(resumed.checkpoint(), saved)
+    assert [r["update"] for r in train_records(run_dir)] == [1, 2]
+    resumed.run()
+    assert [r["update"] for r in train_records(run_dir)] == [1, 2, 3, 4]
+    again = Trainer(small_config(updates=4), copy, resume=True)
+    again.run()  # the same checkpoint resumes to the same parameters
+    assert same_state(again.checkpoint()["policy"], resumed.checkpoint()["policy"])
+    assert not same_state(resumed.checkpoint()["policy"], saved["policy"])
+
+
+DDPPO_SCRIPT = """
+    import sys, torch
+    from savibench.train.distributed import Workers
+    from savibench.train.ppo import PPO, PPOConfig
+    from savibench.train.trainer import TrainConfig, Trainer
+
+    workers = Workers.from_environment()
+    config = TrainConfig(agent="chen", steps=2 * 2 * 2 * 16, num_envs=2, episodes=1, val_every=0,
+                         ppo=PPOConfig(rollout_steps=16))
+    trainer = Trainer(config, sys.argv[1], workers=workers)
+    initial = {k: v.clone() for k, v in trainer.policy.state_dict().items()}
+    trainer.run()
+    torch.save({"initial": initial, "final": trainer.policy.state_dict(), "steps": trainer.steps},
+               f"{sys.argv[1]}/rank{workers.rank}.pt")
+    workers.close()
+"""
+
+
+def test_two_rank_ddppo_keeps_identical_parameters(trained_run, tmp_path):
+    script = tmp_path / "ddppo.py"
+    script.write_text(textwrap.dedent(DDPPO_SCRIPT))
+    proc = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", str(script),
+                           str(tmp_path)], capture_output=True, text=True, timeout=240,
+                          env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    ranks = [torch.load(tmp_path / f"rank{r}.pt", weights_only=True) for r in (0, 1)]
+    assert ranks[0]["steps"] == ranks[1]["steps"] == 2 * 2 * 2 * 16  # both workers' steps counted
+    assert same_state(ranks[0]["final"], ranks[1]["final"])
+    assert not same_state(ranks[0]["final"], ranks[0]["initial"])
+    assert (tmp_path / "checkpoint.pt").exists()
+
+
+def test_stragglers_are_preempted_once_60_percent_of_workers_finish():
+    workers = Workers(rank=4, world_size=5, store=dist.HashStore())
+    for _ in range(2):
+        workers.store.add("rollout-7", 1)
+    assert not workers.should_preempt(7, step=100, rollout_steps=150)  # 2 of 5 finished
+    workers.store.add("rollout-7", 1)
+    assert workers.should_preempt(7, step=100, rollout_steps=150)  # 3 of 5
+    assert not workers.should_preempt(7, step=30, rollout_steps=150)  # under a quarter of the rollout
+    assert not workers.should_preempt(8, step=100, rollout_steps=150)  # counts are per update
+
+
+def test_objectgoal_trains_on_the_privileged_category_with_perfect_stopping(tmp_path):
+    trainer = Trainer(small_config("objectgoal", updates=1), tmp_path)
+    assert trainer.run()["steps"] == STEPS_PER_UPDATE
+    assert trainer.storage.inputs.keys() == {"rgb", "depth", "category"}
+
+
+def test_bad_input_errors(trained_run, tmp_path):
+    _, run_dir = trained_run
+    not_a_dir = tmp_path / "file"
+    not_a_dir.write_text("")
+    cases = [(small_config("chne"), tmp_path / "a", False, "unknown agent 'chne'. Did you mean 'chen'"),
+             (small_config("random"), tmp_path / "b", False, "does not train"),
+             (small_config(preset="gpu"), tmp_path / "c", False, "unknown training preset 'gpu'"),
+             (small_config(num_envs=1), tmp_path / "d", False, "too few"),
+             (small_config(), not_a_dir / "run", False, "cannot write to run directory"),
+             (small_config(), run_dir, False, "already holds a training run; pass --resume"),
+             (small_config("objectgoal"), run_dir, True, "holds a run of agent 'chen' on task 'unheard'"),
+             (small_config(task="heard"), run_dir, True, "holds a run of agent 'chen' on task 'unheard'")]
+    for config, out, resume, message in cases:
+        with pytest.raises(SavibenchError, match=message):
+            Trainer(config, out, resume=resume)
+
+
+def test_cli_errors_are_one_line(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "savibench", "train", "--agent", "random", "--out", str(tmp_path)],
+                          capture_output=True, text=True, env={**os.environ, "COLUMNS": "300"})
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "agent 'random' does not train" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
