@@ -342,6 +342,7 @@ class SceneAcoustics:
             self._noise = arrays["tail_noise"]
         self._room_index = {room.id: k for k, room in enumerate(scene.rooms)}
         self._recent: OrderedDict[tuple, np.ndarray] = OrderedDict()
+        self._paths: OrderedDict[tuple, tuple] = OrderedDict()
 
     def _portal_graph(self) -> tuple[np.ndarray, np.ndarray]:
         """Per listener room, shortest doorway-to-doorway paths that do not cross that room."""
@@ -488,6 +489,25 @@ class SceneAcoustics:
         start = zlib.crc32(repr(key).encode()) % RIR_LENGTH
         return self._noise[:, start : start + RIR_LENGTH] * np.sqrt(weight)
 
+    def _propagation(self, source: np.ndarray, source_room: int, path_key: tuple, node: int) -> tuple:
+        """Emitters and arrivals from a source to a node's ears: shared by the four headings, LRU-cached.
+
+        Only the binaural rendering and the tail's decorrelated noise depend on the heading, so a
+        turn in place reuses the geometry.
+        """
+        if path_key in self._paths:
+            self._paths.move_to_end(path_key)
+            return self._paths[path_key]
+        receiver = self.scene.node_positions[node] + np.array([0.0, 0.0, EAR_HEIGHT])
+        listener = int(self.scene.node_room[node])
+        room = self.rooms[self._room_index[listener]]
+        emitters = self._emitters(source, source_room, receiver, listener)
+        paths = (emitters, [self._arrivals(emitter, receiver, room) for emitter in emitters], room)
+        self._paths[path_key] = paths
+        if len(self._paths) > RIR_CACHE_SIZE:
+            self._paths.popitem(last=False)
+        return paths
+
     def rir(self, source_xyz: object, node: int, heading: int) -> np.ndarray:
         """Binaural RIR (2, RIR_LENGTH) float32 at 16 kHz, left ear in row 0; read-only, LRU-cached.
 
@@ -499,11 +519,7 @@ class SceneAcoustics:
         if key in self._recent:
             self._recent.move_to_end(key)
             return self._recent[key]
-        receiver = self.scene.node_positions[node] + np.array([0.0, 0.0, EAR_HEIGHT])
-        listener = int(self.scene.node_room[node])
-        room = self.rooms[self._room_index[listener]]
-        emitters = self._emitters(source, source_room, receiver, listener)
-        arrivals = [self._arrivals(emitter, receiver, room) for emitter in emitters]
+        emitters, arrivals, room = self._propagation(source, source_room, key[:-1], node)
         response = np.zeros((2, RIR_LENGTH))
         if arrivals:
             columns = list(zip(*arrivals, strict=True))
