@@ -11,7 +11,7 @@ import numpy as np
 
 from savibench.sim.scene import Scene
 
-STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
+STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3  # the task's actions; the envs import them from here
 
 
 def geodesic_action(scene: Scene, goal_distance: np.ndarray, node: int, heading: int) -> int:

@@ -118,11 +118,7 @@ class AdversarialAudioNavEnv(ParallelEnv):
         """Start an episode: ``options["episode_id"]`` names one, else one is drawn with the seeded rng."""
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        options = options or {}
-        if "episode_id" in options:
-            episode = self.runtime.episode(options["episode_id"])
-        else:
-            episode = self.runtime.episodes[int(self._rng.integers(len(self.runtime.episodes)))]
+        episode = self.runtime.choose_episode(self._rng, (options or {}).get("episode_id"))
         self.batch.reset_env(0, episode)
         self.agents = list(self.possible_agents)
         return self._observations(), self._infos(self.batch.info(0))

@@ -77,11 +77,7 @@ class SemanticAudioNavEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode: ``options["episode_id"]`` names one, else one is drawn with the env's rng."""
         super().reset(seed=seed)
-        options = options or {}
-        if "episode_id" in options:
-            episode = self.runtime.episode(options["episode_id"])
-        else:
-            episode = self.runtime.episodes[int(self.np_random.integers(len(self.runtime.episodes)))]
+        episode = self.runtime.choose_episode(self.np_random, (options or {}).get("episode_id"))
         self.batch.reset_env(0, episode)
         return self._obs(), self.batch.info(0)
 

@@ -16,16 +16,15 @@ import numpy as np
 from savibench.episodes import Episode
 from savibench.errors import SavibenchError
 from savibench.metrics import EpisodeOutcome, episode_metrics
-from savibench.planning import geodesic_action
+from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT, geodesic_action
 from savibench.sim.audio import SPECTROGRAM_SHAPE, AudioRenderer, SoundSource
 from savibench.sim.scene import Scene
 from savibench.sim.semantics import CATEGORIES, CATEGORY_INDEX
-from savibench.sim.types import HEADING_VECTORS
+from savibench.sim.types import HEADING_VECTORS, turn_left, turn_right
 
 if TYPE_CHECKING:
     from savibench.envs.attacker import AttackerState
 
-STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
 ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
 SUCCESS_REWARD = 10.0
 SLACK_REWARD = -0.01
@@ -116,9 +115,9 @@ class NavigationBatch:
             s.path_length += float(target != s.node)
             s.node = target
         elif action == TURN_LEFT:
-            s.heading = (s.heading + 1) % 4
+            s.heading = turn_left(s.heading)
         elif action == TURN_RIGHT:
-            s.heading = (s.heading - 1) % 4
+            s.heading = turn_right(s.heading)
         reward = SLACK_REWARD + DISTANCE_REWARD_SCALE * (before - float(s.goal_distance[s.node]))
         terminated = action == STOP
         if terminated:

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
+
 from savibench.envs.attacker import ScriptedAttacker
 from savibench.episodes import (
     EPISODE_COUNTS,
@@ -111,6 +113,12 @@ class TaskRuntime:
             raise SavibenchError(f"unknown episode id {episode_id!r} for task {self.task.name!r} on split "
                                  f"{self.split!r}; ids look like {self.episodes[0].episode_id!r}.")
         return self.by_id[episode_id]
+
+    def choose_episode(self, rng: np.random.Generator, episode_id: str | None = None) -> Episode:
+        """The named episode, or one drawn uniformly with ``rng`` (what every env's reset does)."""
+        if episode_id is not None:
+            return self.episode(episode_id)
+        return self.episodes[int(rng.integers(len(self.episodes)))]
 
     def scene(self, scene_id: str, views: bool = True) -> Scene:
         """A scene of this task, loaded once; ``views=False`` skips the pre-rendered views if not loaded."""

@@ -63,8 +63,7 @@ class BatchedAudioNavEnv(VectorEnv):
         self._rng = np.random.default_rng()
 
     def _draw(self, i: int) -> None:
-        episodes = self.runtime.episodes
-        self.batch.reset_env(i, episodes[int(self._rng.integers(len(episodes)))])
+        self.batch.reset_env(i, self.runtime.choose_episode(self._rng))
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start N episodes (``options["episode_ids"]`` names them, else drawn with the seeded rng)."""
