@@ -77,7 +77,7 @@ def _header(config: EvalConfig, runtime: TaskRuntime, agent, plugin, episodes) -
         "seed": config.seed, "perfect_stopping": config.perfect_stopping,
         "privileged_keys": sorted(set(agent.privileged_keys) | ({"on_view_point"} if config.perfect_stopping
                                                                  else set())),
-        "budget": {"training_steps": getattr(agent, "training_steps", None)},
+        "budget": getattr(agent, "budget", None) or {"training_steps": getattr(agent, "training_steps", None)},
         "hardware": {"machine": platform.machine(), "processor": platform.processor() or platform.machine(),
                      "cpus": os.cpu_count(), "python": platform.python_version()},
     }

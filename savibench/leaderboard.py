@@ -331,10 +331,17 @@ def _flags(entry: dict) -> str:
 
 
 def _budget(entry: dict) -> str:
-    steps = (entry.get("budget") or {}).get("training_steps")
+    budget = entry.get("budget") or {}
+    steps = budget.get("training_steps")
     if steps is None:
         return "-"
-    return f"{steps / 1e6:.1f}M steps" if steps >= 1e5 else f"{steps} steps"
+    text = f"{steps / 1e6:.2f}M steps" if steps >= 1e5 else f"{steps} steps"
+    details = [f"{budget['training_preset']} preset"] if budget.get("training_preset") else []
+    if budget.get("training_wall_seconds"):
+        details.append(f"{budget['training_wall_seconds'] / 3600:.1f} h")
+    if budget.get("training_seed") is not None:
+        details.append(f"seed {budget['training_seed']}")
+    return f"{text} ({', '.join(details)})" if details else text
 
 
 _COLUMNS = ("#", "Agent", *METRIC_LABELS.values(), "Episodes", "Budget", "Status", "Flags")

@@ -14,26 +14,30 @@ from savibench.sim.scene import Scene
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3  # the task's actions; the envs import them from here
 
 
-def geodesic_action(scene: Scene, goal_distance: np.ndarray, node: int, heading: int) -> int:
-    """Next action on a shortest (metres) path to the nearest goal node; STOP on a goal node.
+def geodesic_actions(scene: Scene, goal_distance: np.ndarray) -> np.ndarray:
+    """(N, 4) int8: the next action on a shortest (metres) path to the nearest goal node from every
+    node and heading; STOP on a goal node.
 
-    ``goal_distance`` is (N,) geodesic distance to the nearest goal node. Among neighbours one metre
-    closer, the one needing the fewest turns is taken (ties: the lowest heading index).
+    ``goal_distance`` is (N,) geodesic distance to the nearest goal node. Among neighbours closer to
+    the goal, the one needing the fewest turns is taken (ties: the lowest heading index). A node
+    with no closer neighbour (unreachable from the goal) gets STOP.
     """
-    if goal_distance[node] == 0:
-        return STOP
-    best = None
-    for h in range(4):
-        target = scene.forward_table[node, h]
-        if target >= 0 and goal_distance[target] < goal_distance[node]:
-            turns = (h - heading) % 4
-            cost = min(turns, 4 - turns)
-            if best is None or cost < best[0]:
-                best = (cost, h)
-    want = best[1]
-    if want == heading:
-        return MOVE_FORWARD
-    return TURN_LEFT if (want - heading) % 4 in (1, 2) else TURN_RIGHT
+    targets = scene.forward_table
+    closer = (targets >= 0) & (goal_distance[np.maximum(targets, 0)] < goal_distance[:, None])  # (N, 4 moves)
+    turns = (np.arange(4)[None, :] - np.arange(4)[:, None]) % 4  # [heading, move heading]
+    cost = np.minimum(turns, 4 - turns).astype(float)
+    costs = np.where(closer[:, None, :], cost[None], np.inf)  # (N, heading, move heading)
+    want = costs.argmin(axis=2)  # the first minimum: the lowest heading index on ties
+    offset = (want - np.arange(4)[None, :]) % 4
+    actions = np.where(offset == 0, MOVE_FORWARD, np.where(np.isin(offset, (1, 2)), TURN_LEFT, TURN_RIGHT))
+    actions[(goal_distance == 0) | ~closer.any(axis=1)] = STOP
+    return actions.astype(np.int8)
+
+
+def geodesic_action(scene: Scene, goal_distance: np.ndarray, node: int, heading: int) -> int:
+    """Next action on a shortest (metres) path to the nearest goal node; STOP on a goal node
+    (one entry of :func:`geodesic_actions`)."""
+    return int(geodesic_actions(scene, goal_distance)[node, heading])
 
 
 def fewest_actions_action(scene: Scene, actions_to_go: np.ndarray, node: int, heading: int) -> int:

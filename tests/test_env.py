@@ -87,6 +87,55 @@ def test_vector_env_make_vec_and_autoreset(unheard_runtime):
     assert vec.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP
 
 
+def test_vector_infos_match_the_single_env_infos_stacked(unheard_runtime):
+    from savibench.envs.vector import BatchedAudioNavEnv, stack_infos
+
+    def same(a, b):
+        if isinstance(a, dict):
+            return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+        if isinstance(a, np.ndarray) and a.dtype == object:
+            return b.dtype == object and len(a) == len(b) and all(
+                np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+        return a.dtype.kind == b.dtype.kind and np.array_equal(a, b)
+
+    vec = BatchedAudioNavEnv(3, runtime=unheard_runtime)
+    _, infos = vec.reset(seed=3)
+    rng = np.random.default_rng(3)
+    for step in range(40):
+        assert same(infos, stack_infos([vec.batch.info(i) for i in range(3)]))
+        pose = vec.batch.observations()["pose"]
+        for i, s in enumerate(vec.batch.states):  # pose relative to the start, from first principles
+            delta = s.scene.node_positions[s.node] - s.scene.node_positions[s.episode.start_node]
+            f = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]])[s.episode.start_heading]
+            assert np.allclose(pose[i, :2], [delta[:2] @ f, delta[0] * f[1] - delta[1] * f[0]])
+            assert pose[i, 3] == s.steps
+        actions = rng.integers(0, 4, 3) if step % 9 == 8 else rng.integers(1, 4, 3)
+        _, _, terminated, truncated, infos = vec.step(actions)
+        for i in np.flatnonzero(terminated | truncated):
+            assert "metrics" in infos["final_info"] and infos["final_info"]["_metrics"][i]
+        infos = {k: v for k, v in infos.items() if not k.lstrip("_").startswith("final")}
+
+
+def test_geodesic_action_table_walks_shortest_paths(unheard_runtime):
+    from savibench.planning import geodesic_actions
+
+    batch = make_batch(unheard_runtime, 1)
+    batch.reset_env(0, unheard_runtime.episodes[0])
+    s = batch.states[0]
+    table = geodesic_actions(s.scene, s.goal_distance)
+    assert table.shape == (s.scene.num_nodes, 4)
+    for node in range(s.scene.num_nodes):
+        for heading in range(4):
+            action = table[node, heading]
+            if s.goal_distance[node] == 0:
+                assert action == STOP
+            elif action == 1:  # a forward move must bring the agent one metre closer
+                assert s.goal_distance[s.scene.forward(node, heading)] < s.goal_distance[node]
+            else:  # a turn only where no forward move from here is closer
+                ahead = s.scene.forward(node, heading)
+                assert action in (2, 3) and not s.goal_distance[ahead] < s.goal_distance[node]
+
+
 def test_bad_input(unheard_runtime):
     env = SemanticAudioNavEnv(runtime=unheard_runtime)
     env.reset(seed=0)

@@ -108,6 +108,41 @@ def test_checkpoint_round_trips_with_weights_only_and_loads_into_the_agent(train
         assert together[0] == alone.act([0], {k: v[:1] for k, v in obs.items()}, [{}])[0]
 
 
+def test_exported_weights_are_float16_small_and_evaluate_like_the_checkpoint(trained_run, tmp_path):
+    from savibench_agents.chen import ChenAgent
+
+    from savibench.train.checkpoint import export_weights
+
+    _, run_dir = trained_run
+    out = tmp_path / "chen.pt"
+    export_weights(run_dir / "checkpoint.pt", out)
+    payload = torch.load(out, weights_only=True)
+    assert payload["exported"] and "optimizer" not in payload and "rng" not in payload
+    assert all(v.dtype == torch.float16 for v in payload["policy"].values() if v.is_floating_point())
+    assert out.stat().st_size < (run_dir / "checkpoint.pt").stat().st_size / 2
+    shipped, full = ChenAgent(checkpoint=str(out)), ChenAgent(checkpoint=str(run_dir / "checkpoint.pt"))
+    assert shipped.budget == full.budget and shipped.budget["training_preset"] == "cpu"
+    for name, value in shipped.policy.state_dict().items():  # float16 rounding only
+        assert value.dtype == torch.float32
+        assert torch.allclose(value, full.policy.state_dict()[name], rtol=1e-3, atol=1e-4)
+
+
+def test_a_fresh_policy_rarely_stops_and_reads_audio_as_log_levels():
+    from savibench_agents.chen import ChenAgent
+
+    from savibench.train.encoders import audio_levels
+
+    policy = ChenAgent.build_policy("cpu")
+    inputs = {"rgb": torch.zeros(1, 8, 64, 64, 3, dtype=torch.uint8), "depth": torch.zeros(1, 8, 64, 64, 1),
+              "spectrogram": torch.rand(1, 8, 65, 26, 2)}
+    logits, _, _ = policy(inputs, policy.initial_state(8), torch.ones(1, 8))
+    stop = torch.softmax(logits, -1)[..., 0]
+    assert torch.allclose(stop, torch.full_like(stop, 0.027), atol=0.005)  # ~37-step episodes at first
+    levels = audio_levels(torch.log1p(torch.tensor([0.0, 1e-3, 1e-2, 1e-1, 1.0])))
+    assert torch.all(levels[1:] > levels[:-1]) and levels[0] == pytest.approx((np.log(1e-3) + 4) / 2, abs=1e-5)
+    assert levels[2] - levels[1] == pytest.approx((np.log(0.011) - np.log(0.002)) / 2, rel=1e-4)  # log, not linear
+
+
 def test_bad_checkpoints_give_one_line_errors(trained_run, tmp_path):
     from savibench_agents.chen import ChenAgent
     from savibench_agents.objectgoal import ObjectGoalAgent

@@ -20,7 +20,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from savibench.train.agent import LearnedAgent
+from savibench.train.agent import LearnedAgent, shipped_weights
 from savibench.train.encoders import AudioEncoder, NetworkSizes, VisualEncoder, network_sizes
 from savibench.train.policy import RecurrentActorCritic
 
@@ -45,6 +45,7 @@ class ChenAgent(LearnedAgent):
     name = "chen"
     version = "1.0"
     observation_keys: tuple[str, ...] = ("rgb", "depth", "spectrogram")
+    default_checkpoint = shipped_weights("savibench_agents", "chen-unheard-cpu.pt")
     privileged_keys: tuple[str, ...] = ()
 
     @classmethod

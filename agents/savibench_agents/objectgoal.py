@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from savibench.sim.semantics import CATEGORIES
-from savibench.train.agent import LearnedAgent
+from savibench.train.agent import LearnedAgent, shipped_weights
 from savibench.train.encoders import NetworkSizes, VisualEncoder, network_sizes
 from savibench.train.policy import RecurrentActorCritic
 
@@ -46,6 +46,7 @@ class ObjectGoalAgent(LearnedAgent):
     name = "objectgoal"
     version = "1.0"
     observation_keys: tuple[str, ...] = ("rgb", "depth")
+    default_checkpoint = shipped_weights("savibench_agents", "objectgoal-unheard-cpu.pt")
     privileged_keys: tuple[str, ...] = ("category",)
     perfect_stopping = True
 

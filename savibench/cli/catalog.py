@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -97,3 +99,16 @@ def list_agents() -> None:
     console.print(table)
     for line in failures:
         console.print(f"[red]{line}[/]", highlight=False)
+
+
+@agents_app.command("export")
+def export_agent_weights(
+    checkpoint: Path = typer.Argument(..., help="A checkpoint written by `savibench train` (or its RUN_DIR)."),
+    out: Path = typer.Option(..., "--out", help="File to write: the policy in float16 with the run's header."),
+) -> None:
+    """Export a trained policy for shipping: float16 weights, no optimizer state (evaluates, cannot resume)."""
+    from savibench.train.checkpoint import export_weights
+
+    payload = export_weights(checkpoint, out)
+    console.print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB): {payload['agent']} trained on "
+                  f"{payload['task']} ({payload['preset']} preset), {payload['steps']:,} steps")

@@ -16,7 +16,7 @@ import numpy as np
 from savibench.episodes import Episode
 from savibench.errors import SavibenchError
 from savibench.metrics import EpisodeOutcome, episode_metrics
-from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT, geodesic_action
+from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT, geodesic_actions
 from savibench.sim.audio import SPECTROGRAM_SHAPE, AudioRenderer, SoundSource
 from savibench.sim.scene import Scene
 from savibench.sim.semantics import CATEGORIES, CATEGORY_INDEX
@@ -39,6 +39,7 @@ class EpisodeState:
     episode: Episode
     scene: Scene
     goal_distance: np.ndarray  # (N,) geodesic to the nearest goal view point, per node
+    oracle_actions: np.ndarray  # (N, 4) next action on a shortest path, per node and heading
     node: int
     heading: int
     steps: int = 0
@@ -75,15 +76,17 @@ class NavigationBatch:
             raise SavibenchError(f"episode {episode.episode_id}: start node {episode.start_node} is not in "
                                  f"scene {scene.scene_id} (0..{scene.num_nodes - 1}); the episode file is stale.")
         distance = scene.distances[:, list(episode.view_points)].min(axis=1)
-        self.states[i] = EpisodeState(episode, scene, distance, episode.start_node, episode.start_heading)
+        self.states[i] = EpisodeState(episode, scene, distance, geodesic_actions(scene, distance),
+                                      episode.start_node, episode.start_heading)
         if self.attacker is not None:
             self.states[i].attack = self.attacker(self.states[i], None)
 
-    def step(self, actions: np.ndarray, envs: list[int] | None = None
+    def step(self, actions: np.ndarray, envs: list[int] | None = None, with_infos: bool = True
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
         """Apply one action per env (all envs, or those listed in ``envs``, in that order).
 
-        Returns rewards, terminated, truncated and per-env infos, aligned with the actions.
+        Returns rewards, terminated, truncated and per-env infos (empty unless ``with_infos``),
+        aligned with the actions.
         """
         envs = list(range(self.num_envs)) if envs is None else list(envs)
         actions = np.asarray(actions).reshape(-1)
@@ -100,7 +103,8 @@ class NavigationBatch:
             rewards[k], terminated[k], truncated[k] = self._step_one(s, int(action))
             if self.attacker is not None:
                 s.attack = self.attacker(s, s.attack)
-            infos.append(self.info(i))
+            if with_infos:
+                infos.append(self.info(i))
         return rewards, terminated, truncated, infos
 
     def _step_one(self, s: EpisodeState, action: int) -> tuple[float, bool, bool]:
@@ -137,16 +141,15 @@ class NavigationBatch:
         envs = list(range(self.num_envs)) if envs is None else envs
         states = [self.states[i] for i in envs]
         obs: dict[str, np.ndarray] = {}
-        if "rgb" in self.observation_keys or "depth" in self.observation_keys:
-            views = [s.scene.render(s.node, s.heading) for s in states]
-            if "rgb" in self.observation_keys:
-                obs["rgb"] = np.stack([v[0] for v in views])
-            if "depth" in self.observation_keys:
-                obs["depth"] = np.stack([v[1] for v in views])
+        if "rgb" in self.observation_keys:
+            obs["rgb"] = np.stack([s.scene.views_rgb[s.node, s.heading] for s in states])
+        if "depth" in self.observation_keys:
+            depth = np.stack([s.scene.views_depth[s.node, s.heading] for s in states])
+            obs["depth"] = depth[..., None].astype(np.float32) / 65535.0  # as Scene.render
         if "spectrogram" in self.observation_keys:
             obs["spectrogram"] = self._spectrograms(states)
         if "pose" in self.observation_keys:
-            obs["pose"] = np.stack([self._pose(s) for s in states])
+            obs["pose"] = self._poses(states)
         if "category" in self.observation_keys:
             onehot = np.zeros((len(states), len(CATEGORIES)), dtype=np.float32)
             onehot[np.arange(len(states)), [CATEGORY_INDEX[s.episode.object_category] for s in states]] = 1.0
@@ -180,14 +183,17 @@ class NavigationBatch:
         return out
 
     @staticmethod
-    def _pose(s: EpisodeState) -> np.ndarray:
-        """[forward, rightward, heading (rad, left positive), step count] relative to the start pose."""
-        start = s.scene.node_positions[s.episode.start_node]
-        delta = s.scene.node_positions[s.node] - start
-        f = HEADING_VECTORS[s.episode.start_heading]
-        right = np.array([f[1], -f[0], 0.0])
-        turn = ((s.heading - s.episode.start_heading + 2) % 4 - 2) * np.pi / 2
-        return np.array([delta @ f, delta @ right, turn, s.steps], dtype=np.float32)
+    def _poses(states: list[EpisodeState]) -> np.ndarray:
+        """(B, 4) [forward, rightward, heading (rad, left positive), step count] relative to each start pose."""
+        delta = np.stack([s.scene.node_positions[s.node] - s.scene.node_positions[s.episode.start_node]
+                          for s in states])
+        start_heading = np.array([s.episode.start_heading for s in states])
+        heading = np.array([s.heading for s in states])
+        f = HEADING_VECTORS[start_heading]
+        forward = (delta * f).sum(axis=1)
+        rightward = delta[:, 0] * f[:, 1] - delta[:, 1] * f[:, 0]
+        turn = ((heading - start_heading + 2) % 4 - 2) * np.pi / 2
+        return np.stack([forward, rightward, turn, [s.steps for s in states]], axis=1).astype(np.float32)
 
     # --- facts for evaluators and privileged agents --------------------------------------------
     def info(self, i: int) -> dict:
@@ -200,11 +206,39 @@ class NavigationBatch:
             "geodesic_distance": float(s.goal_distance[s.node]),
             "sound_on": self.sound_on(s), "on_view_point": s.node in e.view_points,
             "node": s.node, "heading": s.heading,
-            "oracle_action": geodesic_action(s.scene, s.goal_distance, s.node, s.heading),
+            "oracle_action": int(s.oracle_actions[s.node, s.heading]),
         }}
         if s.done:
             info["metrics"] = episode_metrics(self.outcome(i))
             info["actions"] = list(s.actions)
+        return info
+
+    def stacked_info(self) -> dict:
+        """The infos of all envs, none of whose episodes has ended, in gymnasium's vector layout: what
+        :func:`savibench.envs.vector.stack_infos` makes of ``[info(i) for i in range(B)]``, built in one pass."""
+        states = self.states
+        if any(s.done for s in states):
+            raise SavibenchError("stacked_info covers running episodes only; use info(i) for ended ones.")
+        present = np.ones(len(states), dtype=bool)
+
+        def objects(values: list) -> np.ndarray:
+            array = np.empty(len(values), dtype=object)
+            array[:] = values
+            return array
+
+        privileged = {
+            "goal_position": objects([np.asarray(s.episode.goal_position, dtype=np.float32) for s in states]),
+            "category": np.array([CATEGORY_INDEX[s.episode.object_category] for s in states]),
+            "geodesic_distance": np.array([float(s.goal_distance[s.node]) for s in states]),
+            "sound_on": np.array([s.steps <= s.episode.duration for s in states]),
+            "on_view_point": np.array([s.node in s.episode.view_points for s in states]),
+            "node": np.array([s.node for s in states]), "heading": np.array([s.heading for s in states]),
+            "oracle_action": np.array([int(s.oracle_actions[s.node, s.heading]) for s in states]),
+        }
+        info = {"episode_id": objects([s.episode.episode_id for s in states]),
+                "scene_id": objects([s.episode.scene_id for s in states]), "privileged": privileged}
+        for part in (privileged, info):
+            part.update({f"_{key}": present for key in list(part)})
         return info
 
     def outcome(self, i: int) -> EpisodeOutcome:

@@ -77,21 +77,23 @@ class BatchedAudioNavEnv(VectorEnv):
                 self.batch.reset_env(i, self.runtime.episode(ids[i]))
             else:
                 self._draw(i)
-        return self.batch.observations(), stack_infos([self.batch.info(i) for i in range(self.num_envs)])
+        return self.batch.observations(), self.batch.stacked_info()
 
     def step(self, actions):
         """Step all N episodes; ended ones restart at once (SAME_STEP autoreset)."""
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs,) or not np.isin(actions, (0, 1, 2, 3)).all():
             raise SavibenchError(f"actions must be {self.num_envs} integers in 0..3, got {actions.tolist()!r}.")
-        rewards, terminated, truncated, step_infos = self.batch.step(actions)
+        rewards, terminated, truncated, _ = self.batch.step(actions, with_infos=False)
         ended = np.nonzero(terminated | truncated)[0]
         finals: list[dict] = [{} for _ in range(self.num_envs)]
         if len(ended):
             final_obs = self.batch.observations(list(ended))
             for k, i in enumerate(ended):
-                finals[i] = {"final_obs": {key: v[k] for key, v in final_obs.items()}, "final_info": step_infos[i]}
+                finals[i] = {"final_obs": {key: v[k] for key, v in final_obs.items()},
+                             "final_info": self.batch.info(int(i))}
                 self._draw(int(i))
-                step_infos[i] = self.batch.info(int(i))
-        infos = stack_infos([{**info, **final} for info, final in zip(step_infos, finals, strict=True)])
+        infos = self.batch.stacked_info()
+        if len(ended):
+            infos.update(stack_infos(finals))
         return self.batch.observations(), rewards, terminated, truncated, infos

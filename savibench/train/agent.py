@@ -12,6 +12,7 @@ a probability boundary).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,12 @@ import torch
 from savibench.errors import SavibenchError
 from savibench.train.checkpoint import load_checkpoint
 from savibench.train.policy import RecurrentActorCritic, policy_inputs
+
+
+def shipped_weights(package: str, filename: str) -> str | None:
+    """Path of weights shipped inside an agent distribution (``package/weights/filename``), or None if absent."""
+    path = resources.files(package) / "weights" / filename
+    return str(path) if path.is_file() else None
 
 
 class LearnedAgent(ABC):
@@ -45,14 +52,15 @@ class LearnedAgent(ABC):
 
     def __init__(self, checkpoint: str | None = None, policy: RecurrentActorCritic | None = None,
                  training_steps: int | None = None):
+        self.budget = {"training_steps": training_steps}
         if policy is None:
-            policy, training_steps = self._load(checkpoint or self.default_checkpoint)
+            policy, self.budget = self._load(checkpoint or self.default_checkpoint)
         self.policy = policy
-        self.training_steps = training_steps
+        self.training_steps = self.budget["training_steps"]
         self._hidden: dict[int, torch.Tensor] = {}
         self._generators: dict[int, torch.Generator] = {}
 
-    def _load(self, checkpoint: str | None) -> tuple[RecurrentActorCritic, int]:
+    def _load(self, checkpoint: str | None) -> tuple[RecurrentActorCritic, dict]:
         if checkpoint is None:
             raise SavibenchError(f"agent {self.name!r} has no shipped checkpoint; train one with `savibench train "
                                  f"--agent {self.name} --task TASK --out RUN_DIR` and pass --checkpoint "
@@ -65,7 +73,12 @@ class LearnedAgent(ABC):
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise SavibenchError(f"checkpoint {str(Path(checkpoint))!r} does not fit agent {self.name!r} "
                                  f"{self.version} ({first}); pass a checkpoint trained with this version.") from None
-        return policy.eval(), int(payload["steps"])
+        config = payload.get("config") or {}
+        budget = {"training_steps": int(payload["steps"]), "training_task": payload.get("task"),
+                  "training_preset": payload.get("preset"), "training_seed": config.get("seed"),
+                  "training_wall_seconds": round(float(payload.get("wall_seconds", 0.0)), 1),
+                  "training_workers": payload.get("world_size")}
+        return policy.eval(), budget
 
     def begin_episode(self, env_index: int, seed: int) -> None:
         """Clear slot ``env_index``'s memory and seed its action sampling for a new episode."""

@@ -13,6 +13,9 @@ A checkpoint is a dict of tensors, numbers, strings, lists and dicts only, so it
     policy, optimizer           state dicts
     rng                         per worker: numpy bit-generator state, torch sampling generator state
     best_val_spl                best validation SPL so far (NaN before the first validation)
+
+:func:`export_weights` writes the shippable form: the same header and the policy in float16,
+without optimizer and generator state (``"exported": True``); it evaluates but cannot resume.
 """
 
 from __future__ import annotations
@@ -35,6 +38,21 @@ def save_checkpoint(path: Path, payload: dict) -> None:
     buffer = io.BytesIO()
     torch.save(payload, buffer)
     atomic_write_bytes(Path(path), buffer.getvalue())
+
+
+_EXPORTED_KEYS = ("format", "format_version", "agent", "agent_version", "task", "preset", "config", "update",
+                  "steps", "episodes", "wall_seconds", "world_size", "best_val_spl")
+
+
+def export_weights(checkpoint: str | Path, out: str | Path) -> dict:
+    """Write ``checkpoint``'s policy in float16 with its header to ``out`` (atomically); the written payload."""
+    payload = load_checkpoint(checkpoint)
+    exported = {key: payload[key] for key in _EXPORTED_KEYS}
+    exported["policy"] = {name: value.half() if value.is_floating_point() else value
+                          for name, value in payload["policy"].items()}
+    exported["exported"] = True
+    save_checkpoint(Path(out), exported)
+    return exported
 
 
 def load_checkpoint(path: str | Path, agent: str | None = None) -> dict:

@@ -9,6 +9,13 @@ that training runs at interactive speed on two cores; results trained with it mu
 
 Inputs are habitat's channels-last arrays as torch tensors: ``rgb`` (B, H, W, 3) uint8, ``depth``
 (B, H, W, 1) float32 in [0, 1], ``spectrogram`` (B, 65, 26, 2) float32.
+
+The audio CNN first maps the observed spectrogram to log levels (:func:`audio_levels`), a savibench
+choice the official encoder does not make. The observation is log1p of block-mean magnitudes, and
+at the levels a home produces it is almost linear: over the unheard train episodes its median bin
+is 0.002 and a frame's mean spans 0.0005-0.14, so an untrained CNN sees inputs near zero whose
+direction cues (level differences between the ears) are tiny differences of tiny numbers. In log
+levels the same cues are additive offsets of order one, at every distance.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from savibench.errors import unknown
 VISUAL_KERNELS, VISUAL_STRIDES = (8, 4, 3), (4, 2, 1)
 AUDIO_KERNELS, AUDIO_STRIDES = (5, 3, 3), (2, 2, 1)
 VIEW_SHAPE = (64, 64)
+AUDIO_LEVEL_FLOOR = 1e-3  # magnitude added before the log: about 60 dB below a source at 1 m
 SPECTROGRAM_SHAPE = (65, 26, 2)
 
 
@@ -82,8 +90,16 @@ class VisualEncoder(nn.Module):
         return self.net(view.permute(0, 3, 1, 2))
 
 
+def audio_levels(spectrogram: torch.Tensor) -> torch.Tensor:
+    """Observed log1p spectrogram -> log magnitude above :data:`AUDIO_LEVEL_FLOOR`, shifted and scaled to
+    about [-1.5, 2.5] (silence is the floor, -1.45)."""
+    magnitude = torch.expm1(spectrogram.float()).clamp_min(0.0)
+    return (torch.log(magnitude + AUDIO_LEVEL_FLOOR) + 4.0) / 2.0
+
+
 class AudioEncoder(nn.Module):
-    """Binaural spectrogram (65x26x2) -> embedding, through three convolutions and a fully connected layer."""
+    """Binaural spectrogram (65x26x2) -> log levels -> embedding, through three convolutions and a fully
+    connected layer."""
 
     def __init__(self, sizes: NetworkSizes):
         super().__init__()
@@ -93,4 +109,4 @@ class AudioEncoder(nn.Module):
 
     def forward(self, spectrogram: torch.Tensor) -> torch.Tensor:
         """``spectrogram`` (B, 65, 26, 2) -> (B, embedding)."""
-        return self.net(spectrogram.float().permute(0, 3, 1, 2))
+        return self.net(audio_levels(spectrogram).permute(0, 3, 1, 2))

@@ -16,6 +16,15 @@ import torch
 from torch import nn
 
 NUM_ACTIONS = 4  # STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
+STOP_ACTION = 0
+# A fresh policy is near-uniform over the three movements and STOPs with probability ~2.7%
+# (logit -2.5 against three zeros): its episodes then last ~37 steps rather than the ~4 of a
+# uniform policy. Measured on chen / unheard / cpu: with a zero STOP logit, random continuation
+# has a negative value (walks drift away from the goal and pay -0.01 a step), STOP's advantage is
+# positive everywhere, and the policy settled on episodes of ~2 steps before it could learn to
+# follow the sound; from -2.5 it still first drifts towards STOP, then learns to walk towards the
+# sound (savibench's choice; the official code starts from zero).
+INITIAL_STOP_LOGIT = -2.5
 
 
 def policy_inputs(observations: dict[str, np.ndarray], privileged: dict[str, np.ndarray],
@@ -65,9 +74,11 @@ class RecurrentActorCritic(nn.Module):
         self.state_encoder = GRUStateEncoder(encoder.output_size, hidden_size)
         self.actor = nn.Linear(hidden_size, num_actions)
         self.critic = nn.Linear(hidden_size, 1)
-        nn.init.orthogonal_(self.actor.weight, gain=0.01)  # near-uniform initial policy
+        nn.init.orthogonal_(self.actor.weight, gain=0.01)  # an initial policy independent of the input
         nn.init.orthogonal_(self.critic.weight)
         nn.init.zeros_(self.actor.bias)
+        with torch.no_grad():
+            self.actor.bias[STOP_ACTION] = INITIAL_STOP_LOGIT
         nn.init.zeros_(self.critic.bias)
 
     def initial_state(self, num_envs: int) -> torch.Tensor:

@@ -55,10 +55,17 @@ class TrainPreset:
     num_envs: int  # envs per worker
     val_every: int  # updates between validation runs
     val_episodes: int  # val split episodes per validation run
+    ppo: PPOConfig = field(default_factory=PPOConfig)  # PPO hyperparameters
 
+
+# The cpu preset updates 2.3x as often (64-step rollouts) with a 4x learning rate. The official
+# schedule makes 4 Adam steps of 2.5e-4 per rollout and saturates after ~8,000 updates (100M
+# steps on 32 GPUs); a two-hour run on two cores makes ~500 such updates, in which chen did not
+# move off a uniform policy (entropy still 1.386 after 16 updates, 0.97 of it after 53).
+CPU_PPO = PPOConfig(lr=1e-3, rollout_steps=64)
 
 TRAIN_PRESETS = {
-    "cpu": TrainPreset(steps=5_000_000, num_envs=16, val_every=100, val_episodes=50),
+    "cpu": TrainPreset(steps=5_000_000, num_envs=16, val_every=100, val_episodes=50, ppo=CPU_PPO),
     "paper": TrainPreset(steps=300_000_000, num_envs=10, val_every=500, val_episodes=500),
 }
 
@@ -78,7 +85,7 @@ class TrainConfig:
     val_episodes: int | None = None  # val-split episodes per validation run
     checkpoint_every: int = 1  # updates between checkpoints (1: a kill loses at most one update)
     device: str = "cpu"  # torch device of the policy and the rollout
-    ppo: PPOConfig = field(default_factory=PPOConfig)
+    ppo: PPOConfig | None = None  # None: the training preset's
 
     def resolved(self) -> TrainConfig:
         """This configuration with the preset's defaults filled in, checked."""
@@ -89,7 +96,7 @@ class TrainConfig:
             self, steps=self.steps if self.steps is not None else preset.steps,
             num_envs=self.num_envs or preset.num_envs,
             val_every=self.val_every if self.val_every is not None else preset.val_every,
-            val_episodes=self.val_episodes or preset.val_episodes)
+            val_episodes=self.val_episodes or preset.val_episodes, ppo=self.ppo or preset.ppo)
         if config.num_envs < config.ppo.num_minibatches:
             raise SavibenchError(f"--envs {config.num_envs} is too few: PPO splits the envs into "
                                  f"{config.ppo.num_minibatches} minibatches; use at least that many.")
@@ -104,7 +111,7 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict) -> TrainConfig:
         """The inverse of :meth:`to_dict`."""
-        return cls(**{**data, "ppo": PPOConfig(**data["ppo"])})
+        return cls(**{**data, "ppo": PPOConfig(**data["ppo"]) if data.get("ppo") else None})
 
 
 def _derived_seed(*parts: int) -> int:
