@@ -473,10 +473,11 @@ class SceneAcoustics:
         fade = np.clip((distance - handover) / CROSSFADE_DISTANCE + 1.0, 0.0, 1.0)
         return directions, path / SPEED_OF_SOUND, amplitude * np.cos(np.pi / 2 * fade), handover, tail_gain
 
-    def _tail(self, emitters: list[_Emitter], handovers: list[float], gains: list[float], room: RoomAcoustics,
-              key: tuple) -> np.ndarray:
-        """(2, RIR_LENGTH) late reverberation: scene-fixed noise under the statistical energy envelope,
-        each emitter's share faded in over its hand-over."""
+    @staticmethod
+    def _tail_envelope(emitters: list[_Emitter], handovers: list[float], gains: list[float],
+                       room: RoomAcoustics) -> np.ndarray:
+        """(RIR_LENGTH,) amplitude envelope of the late reverberation: the statistical energy of each
+        emitter's share, faded in over its hand-over. Heading-independent, so cached with the path."""
         weight = np.zeros(RIR_LENGTH)
         for emitter, handover, gain in zip(emitters, handovers, gains, strict=True):
             fade_from = emitter.pre_distance + handover - CROSSFADE_DISTANCE
@@ -486,11 +487,16 @@ class SceneAcoustics:
             ramp[: end - begin] = np.sin(np.pi / 2 * rising) ** 2
             energy = _unit_tail_energy(_TRAVELLED[begin:] - emitter.pre_distance, emitter.pre_distance, room)
             weight[begin:] += gain * energy * ramp * (SPEED_OF_SOUND / SAMPLE_RATE)
+        return np.sqrt(weight)
+
+    def _tail(self, envelope: np.ndarray, key: tuple) -> np.ndarray:
+        """(2, RIR_LENGTH) late reverberation: scene-fixed noise at an offset drawn from ``key``, under ``envelope``."""
         start = zlib.crc32(repr(key).encode()) % RIR_LENGTH
-        return self._noise[:, start : start + RIR_LENGTH] * np.sqrt(weight)
+        return self._noise[:, start : start + RIR_LENGTH] * envelope
 
     def _propagation(self, source: np.ndarray, source_room: int, path_key: tuple, node: int) -> tuple:
-        """Emitters and arrivals from a source to a node's ears: shared by the four headings, LRU-cached.
+        """Arrivals from a source to a node's ears and the tail's envelope: shared by the four headings,
+        LRU-cached.
 
         Only the binaural rendering and the tail's decorrelated noise depend on the heading, so a
         turn in place reuses the geometry.
@@ -502,7 +508,9 @@ class SceneAcoustics:
         listener = int(self.scene.node_room[node])
         room = self.rooms[self._room_index[listener]]
         emitters = self._emitters(source, source_room, receiver, listener)
-        paths = (emitters, [self._arrivals(emitter, receiver, room) for emitter in emitters], room)
+        arrivals = [self._arrivals(emitter, receiver, room) for emitter in emitters]
+        envelope = self._tail_envelope(emitters, [a[3] for a in arrivals], [a[4] for a in arrivals], room)
+        paths = (arrivals, envelope)
         self._paths[path_key] = paths
         if len(self._paths) > RIR_CACHE_SIZE:
             self._paths.popitem(last=False)
@@ -519,14 +527,14 @@ class SceneAcoustics:
         if key in self._recent:
             self._recent.move_to_end(key)
             return self._recent[key]
-        emitters, arrivals, room = self._propagation(source, source_room, key[:-1], node)
+        arrivals, envelope = self._propagation(source, source_room, key[:-1], node)
         response = np.zeros((2, RIR_LENGTH))
         if arrivals:
             columns = list(zip(*arrivals, strict=True))
             directions, delays, amplitude = (np.concatenate(column) for column in columns[:3])
             audible = delays < (RIR_LENGTH - _EARLY_MARGIN) / SAMPLE_RATE
             response += early_response(directions[audible], delays[audible], amplitude[audible], heading)
-            response += self._tail(emitters, list(columns[3]), list(columns[4]), room, key)
+            response += self._tail(envelope, key)
         result = response.astype(np.float32)
         result.flags.writeable = False
         self._recent[key] = result
