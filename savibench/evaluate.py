@@ -62,12 +62,16 @@ def _sha256(path: str | None) -> str | None:
 
 
 def _header(config: EvalConfig, runtime: TaskRuntime, agent, plugin, episodes) -> dict:
+    # A shipped checkpoint is recorded by its hash only (its path is this machine's install); a
+    # re-run with no --checkpoint loads the same one wherever the agent is installed.
+    shipped = config.checkpoint is None
     checkpoint = config.checkpoint or getattr(agent, "default_checkpoint", None)
     return {
         "schema_version": SCHEMA_VERSION, "savibench_version": __version__,
         "agent": {"name": plugin.name, "version": str(agent.version), "distribution": plugin.distribution,
                   "distribution_version": plugin.distribution_version,
-                  "checkpoint": str(checkpoint) if checkpoint else None, "checkpoint_sha256": _sha256(checkpoint)},
+                  "checkpoint": str(checkpoint) if checkpoint and not shipped else None,
+                  "checkpoint_sha256": _sha256(checkpoint), "checkpoint_shipped": bool(checkpoint and shipped)},
         "task": runtime.task.name, "task_file_sha256": _sha256(runtime.task.path),
         "split": runtime.split, "preset": runtime.task.preset,
         "dataset": {"episodes_hash": episodes_hash(episodes), "num_task_episodes": len(runtime.episodes),

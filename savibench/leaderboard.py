@@ -191,6 +191,11 @@ def _file_sha256(path: Path) -> str:
 
 def _checkpoint_problem(agent: dict) -> str | None:
     checkpoint = agent.get("checkpoint")
+    if checkpoint is None and agent.get("checkpoint_shipped"):
+        shipped = getattr(get_plugin(agent["name"]).load(), "default_checkpoint", None)
+        if shipped is None or _file_sha256(Path(shipped)) != agent.get("checkpoint_sha256"):
+            return f"the installed {agent['name']} does not ship the checkpoint that was evaluated (sha256 differs)"
+        return None
     if checkpoint is None:
         return None
     if not Path(checkpoint).is_file():
@@ -337,6 +342,8 @@ def _budget(entry: dict) -> str:
         return "-"
     text = f"{steps / 1e6:.2f}M steps" if steps >= 1e5 else f"{steps} steps"
     details = [f"{budget['training_preset']} preset"] if budget.get("training_preset") else []
+    if budget.get("training_task") and budget["training_task"] != entry.get("task"):
+        details.insert(0, f"trained on {budget['training_task']}")
     if budget.get("training_wall_seconds"):
         details.append(f"{budget['training_wall_seconds'] / 3600:.1f} h")
     if budget.get("training_seed") is not None:
@@ -393,6 +400,13 @@ def find_entry(board: dict, name: str) -> dict:
     raise unknown(f"entry on leaderboard {board['task']!r}", name, labels)
 
 
+def _entry_results(board: dict, name: str, root: Path) -> dict:
+    """The results behind entry ``name``, or the results file ``name`` itself (a path ending in .json)."""
+    if name.endswith(".json"):
+        return load_results(Path(name))
+    return load_results(Path(root) / find_entry(board, name)["results"])
+
+
 def _dataset(results: dict) -> tuple:
     """What makes an episode id mean the same episode: task, split, dataset size and generator."""
     return (results["task"], results["split"], results["dataset"].get("num_task_episodes"),
@@ -400,11 +414,14 @@ def _dataset(results: dict) -> tuple:
 
 
 def compare(task: str, a: str, b: str, root: Path = DEFAULT_ROOT, metric: str = "success") -> PairedDifference:
-    """Paired difference a − b of one metric over the episodes both entries ran (scene-clustered interval)."""
+    """Paired difference a − b of one metric over the episodes both entries ran (scene-clustered interval).
+
+    ``a`` and ``b`` name entries of the task's board, or results files (paths ending in ``.json``).
+    """
     if metric not in METRICS:
         raise unknown("metric", metric, METRICS)
     board = load_board(task, root)
-    results_a, results_b = (load_results(Path(root) / find_entry(board, name)["results"]) for name in (a, b))
+    results_a, results_b = (_entry_results(board, name, root) for name in (a, b))
     if _dataset(results_a) != _dataset(results_b):
         raise SavibenchError(f"entries {a!r} and {b!r} were evaluated on different episode datasets "
                              f"({_dataset(results_a)} vs {_dataset(results_b)}); their episode ids do not pair up.")

@@ -5,12 +5,14 @@ A results file says what produced every number in it::
     {
       "schema_version": 1,
       "savibench_version": "0.1.0",
-      "agent": {"name", "version", "distribution", "checkpoint", "checkpoint_sha256"},
+      "agent": {"name", "version", "distribution", "checkpoint", "checkpoint_sha256",
+                 "checkpoint_shipped"},
       "task": "unheard", "task_file_sha256": "...", "split": "test", "preset": "cpu",
       "dataset": {"episodes_hash", "num_task_episodes", "sound_bank", "sound_bank_hash"},
       "simulator": {"generator_version", "acoustics_version", "ray_backend"},
       "seed": 0, "perfect_stopping": false, "privileged_keys": [],
-      "budget": {"training_steps": null},
+      "budget": {"training_steps": null},   learned agents add training_task, _preset, _seed,
+                                            _wall_seconds, _workers
       "hardware": {"machine", "processor", "cpus", "python"},
       "date": "2026-12-13T10:00:00+00:00", "wall_seconds": 42.0,
       "complete": true,

@@ -74,12 +74,13 @@ def test_training_runs_and_an_update_reduces_the_loss_on_a_fixed_batch(trained_r
     (batch,) = trainer.storage.minibatches(1, np.random.default_rng(0))
     policy_only = PPO(copy.deepcopy(trainer.policy), PPOConfig(rollout_steps=16, value_coef=0.0, entropy_coef=0.0))
     policy_only.update(trainer.storage, np.random.default_rng(0))
-    before = trainer.ppo.evaluate_loss(trainer.storage)
-    trainer.ppo.update(trainer.storage, np.random.default_rng(0))
-    assert trainer.ppo.evaluate_loss(trainer.storage) < before - 1e-3
+    learner = PPO(copy.deepcopy(trainer.policy), PPOConfig(rollout_steps=16, epochs=8))  # 16 steps on one batch
+    before = learner.evaluate_loss(trainer.storage)
+    learner.update(trainer.storage, np.random.default_rng(0))
+    assert learner.evaluate_loss(trainer.storage) < before - 1e-3
     with torch.no_grad():  # checked from first principles, not with the loss code under test
         logits, _, _ = policy_only.policy(batch.inputs, batch.hidden, batch.masks)
-        _, values, _ = trainer.policy(batch.inputs, batch.hidden, batch.masks)
+        _, values, _ = learner.policy(batch.inputs, batch.hidden, batch.masks)
     log_probs = torch.log_softmax(logits, -1).gather(-1, batch.actions.unsqueeze(-1)).squeeze(-1)
     assert ((log_probs - batch.old_log_probs) * batch.advantages).mean() > 0  # towards better-than-expected actions
     assert ((values - batch.returns) ** 2).mean() < ((batch.old_values - batch.returns) ** 2).mean()

@@ -8,8 +8,14 @@ pose and keeps no map; it must learn to STOP itself.
 Sizes per training preset (``--preset``):
     paper   conv channels 32-64-32 (vision and audio), 512-wide embeddings, GRU 512 (the paper's)
     cpu     conv channels 8-16-16, 128-wide embeddings, GRU 128
-Training: SAVi's official PPO settings (:class:`savibench.train.ppo.PPOConfig`); actions are sampled
-per episode slot with a seeded generator (:class:`savibench.train.agent.LearnedAgent`).
+Training: PPO with the training preset's settings (``paper``: SAVi's official ones; ``cpu``: the
+same but 64-step rollouts and lr 1e-3, see :mod:`savibench.train.trainer`); actions are sampled per
+episode slot with a seeded generator (:class:`savibench.train.agent.LearnedAgent`). The audio CNN
+reads the spectrogram as log levels (:func:`savibench.train.encoders.audio_levels`).
+
+Shipped weights (``weights/chen-unheard-cpu.pt``, float16): seed 0 of ``savibench train --agent chen
+--task unheard --preset cpu``; ``savibench eval --agent chen`` uses them when no --checkpoint is given.
+Its run (metrics, curves, resumable checkpoint) is ``leaderboards/runs/chen-unheard-cpu-s0``.
 
     savibench train --agent chen --task unheard --preset cpu --out runs/chen
     savibench eval --agent chen --checkpoint runs/chen/best.pt --task unheard

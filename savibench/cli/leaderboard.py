@@ -40,7 +40,7 @@ def show(task: str = TASK, root: Path = ROOT) -> None:
 
 
 @app.command()
-def compare(a: str = typer.Argument(..., help="Entry A: agent name, or AGENT+perfect-stopping."),
+def compare(a: str = typer.Argument(..., help="Entry A: agent name, AGENT+perfect-stopping, or a results .json."),
             b: str = typer.Argument(..., help="Entry B."),
             task: str = TASK, root: Path = ROOT) -> None:
     """Paired differences A − B on the episodes both ran, with scene-clustered 95% intervals."""
