@@ -265,3 +265,7 @@ def test_cli_errors_are_one_line(tmp_path):
                           capture_output=True, text=True, env={**os.environ, "COLUMNS": "300"})
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "agent 'random' does not train" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    export = subprocess.run([sys.executable, "-m", "savibench", "agents", "export", str(tmp_path / "missing.pt"),
+                             "--out", str(tmp_path / "out.pt")], capture_output=True, text=True,
+                            env={**os.environ, "COLUMNS": "300"})
+    assert export.returncode == 2 and "does not exist" in export.stderr and "Traceback" not in export.stderr

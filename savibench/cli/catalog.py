@@ -109,6 +109,9 @@ def export_agent_weights(
     """Export a trained policy for shipping: float16 weights, no optimizer state (evaluates, cannot resume)."""
     from savibench.train.checkpoint import export_weights
 
-    payload = export_weights(checkpoint, out)
+    try:
+        payload = export_weights(checkpoint, out)
+    except OSError as exc:
+        raise SavibenchError(f"cannot write {str(out)!r} ({exc.strerror or exc}); choose a writable --out.") from None
     console.print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB): {payload['agent']} trained on "
                   f"{payload['task']} ({payload['preset']} preset), {payload['steps']:,} steps")
