@@ -29,13 +29,15 @@ An agent with ``trains = True`` also provides what ``savibench train`` needs (su
 :class:`savibench.train.agent.LearnedAgent` gives all of it but ``build_policy``)::
 
         perfect_stopping = False               # trained and evaluated with the evaluator's perfect stopping
+        optional_observation_keys = ()         # also read when the training task gives them
 
         @classmethod
-        def build_policy(cls, preset: str) -> savibench.train.policy.RecurrentActorCritic:
-            '''A fresh policy with training preset ``preset``'s sizes ("cpu" or "paper"); it reads the
-            declared observation keys and privileged keys as tensors (B, ...).'''
+        def build_policy(cls, preset: str, observation_keys=None) -> savibench.train.policy.RecurrentActorCritic:
+            '''A fresh policy with training preset ``preset``'s sizes ("cpu" or "paper"); it reads
+            ``observation_keys`` (the declared ones plus the optional ones the task gives) and the
+            privileged keys as tensors (B, ...).'''
         @classmethod
-        def from_policy(cls, policy, training_steps: int | None = None) -> "MyAgent":
+        def from_policy(cls, policy, training_steps=None, observation_keys=None) -> "MyAgent":
             '''An agent acting with an in-memory policy (validation during training).'''
 
     and ``__init__(checkpoint)`` loads the checkpoints that training writes

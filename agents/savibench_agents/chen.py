@@ -3,7 +3,8 @@
 Model: the RGB-D view and the binaural spectrogram are encoded separately (three convolutions and a
 fully connected layer each, :mod:`savibench.train.encoders`), concatenated, and fed to a GRU whose
 state drives a categorical policy over STOP / FORWARD / LEFT / RIGHT and a value head. It sees no
-pose and keeps no map; it must learn to STOP itself.
+pose and keeps no map; it must learn to STOP itself. On the distractor task it also reads the
+target's one-hot category (``optional_observation_keys``), concatenated with the embeddings.
 
 Sizes per training preset (``--preset``):
     paper   conv channels 32-64-32 (vision and audio), 512-wide embeddings, GRU 512 (the paper's)
@@ -26,23 +27,30 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from savibench.sim.semantics import CATEGORIES
 from savibench.train.agent import LearnedAgent, shipped_weights
 from savibench.train.encoders import AudioEncoder, NetworkSizes, VisualEncoder, network_sizes
 from savibench.train.policy import RecurrentActorCritic
 
 
 class AudioVisualEncoder(nn.Module):
-    """RGB-D embedding and audio embedding, concatenated."""
+    """RGB-D embedding and audio embedding, concatenated; plus the target's one-hot category where
+    the task gives it (the paper's distractor setting: "we input the one-hot encoding of the target
+    object to all models and concatenate it with their state features")."""
 
-    def __init__(self, sizes: NetworkSizes):
+    def __init__(self, sizes: NetworkSizes, with_category: bool = False):
         super().__init__()
         self.visual = VisualEncoder(sizes)
         self.audio = AudioEncoder(sizes)
-        self.output_size = self.visual.output_size + self.audio.output_size
+        self.with_category = with_category
+        self.output_size = self.visual.output_size + self.audio.output_size + (len(CATEGORIES) if with_category else 0)
 
     def forward(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """``rgb``, ``depth``, ``spectrogram`` (B, ...) -> (B, output_size)."""
-        return torch.cat([self.visual(inputs["rgb"], inputs["depth"]), self.audio(inputs["spectrogram"])], dim=-1)
+        """``rgb``, ``depth``, ``spectrogram`` and, if built with it, ``category`` (B, ...) -> (B, output_size)."""
+        parts = [self.visual(inputs["rgb"], inputs["depth"]), self.audio(inputs["spectrogram"])]
+        if self.with_category:
+            parts.append(inputs["category"].float())
+        return torch.cat(parts, dim=-1)
 
 
 class ChenAgent(LearnedAgent):
@@ -54,8 +62,10 @@ class ChenAgent(LearnedAgent):
     default_checkpoint = shipped_weights("savibench_agents", "chen-unheard-cpu.pt")
     privileged_keys: tuple[str, ...] = ()
 
+    optional_observation_keys: tuple[str, ...] = ("category",)
+
     @classmethod
-    def build_policy(cls, preset: str) -> RecurrentActorCritic:
-        """A fresh AV-Nav policy with ``preset``'s widths."""
+    def build_policy(cls, preset: str, observation_keys: tuple[str, ...] | None = None) -> RecurrentActorCritic:
+        """A fresh AV-Nav policy with ``preset``'s widths (reading ``category`` too if it is among the keys)."""
         sizes = network_sizes(preset)
-        return RecurrentActorCritic(AudioVisualEncoder(sizes), sizes.hidden)
+        return RecurrentActorCritic(AudioVisualEncoder(sizes, "category" in (observation_keys or ())), sizes.hidden)

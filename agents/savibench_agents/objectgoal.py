@@ -55,7 +55,7 @@ class ObjectGoalAgent(LearnedAgent):
     perfect_stopping = True
 
     @classmethod
-    def build_policy(cls, preset: str) -> RecurrentActorCritic:
+    def build_policy(cls, preset: str, observation_keys: tuple[str, ...] | None = None) -> RecurrentActorCritic:
         """A fresh ObjectGoal policy with ``preset``'s widths."""
         sizes = network_sizes(preset)
         return RecurrentActorCritic(CategoryVisualEncoder(sizes), sizes.hidden)

@@ -49,15 +49,19 @@ class BatchedAudioNavEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 8, task: str = "unheard", split: str | None = None,
                  sound_bank: str | None = None, runtime: TaskRuntime | None = None,
-                 episode_count: int | None = None, **_ignored):
+                 episode_count: int | None = None, observation_keys: tuple[str, ...] | None = None, **_ignored):
         if num_envs < 1:
             raise SavibenchError(f"num_envs must be at least 1, got {num_envs}.")
         self.runtime = runtime or TaskRuntime(task, split, sound_bank=sound_bank, episode_count=episode_count)
         self.num_envs = num_envs
-        self.batch = make_batch(self.runtime, num_envs)
+        keys = tuple(observation_keys or self.runtime.task.observations)
+        unknown_keys = [k for k in keys if k not in self.runtime.task.observations]
+        if unknown_keys:
+            raise SavibenchError(f"observation {unknown_keys[0]!r} is not given by task {self.runtime.task.name!r} "
+                                 f"({', '.join(self.runtime.task.observations)}).")
+        self.batch = make_batch(self.runtime, num_envs, keys)
         self.single_action_space = ACTION_SPACE
-        self.single_observation_space = observation_space(self.runtime.task.observations,
-                                                          max_steps=self.runtime.task.max_steps)
+        self.single_observation_space = observation_space(keys, max_steps=self.runtime.task.max_steps)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._rng = np.random.default_rng()

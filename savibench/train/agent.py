@@ -1,7 +1,7 @@
 """The inference side every learned agent plugin shares: a trained policy acting in batched env slots.
 
 A learned agent subclasses :class:`LearnedAgent`, sets the Agent protocol's attributes and
-implements ``build_policy(preset)``; the training extension of the protocol (see
+implements ``build_policy(preset, observation_keys)``; the training extension of the protocol (see
 :mod:`savibench.agents`) is then complete. Actions are *sampled* from the policy, as habitat's
 evaluation does, with one ``torch.Generator`` per env slot seeded in ``begin_episode``: an episode's
 actions depend only on its seed, never on which episodes share the batch (up to float rounding of
@@ -39,16 +39,28 @@ class LearnedAgent(ABC):
     trains = True
     default_checkpoint: str | None = None
     perfect_stopping = False  # trained (and meant to be evaluated) with the evaluator's perfect stopping
+    # Observations the policy also reads when its training task gives them (e.g. the distractor
+    # task's target category); a policy is built for, and then needs, the keys it was trained with.
+    optional_observation_keys: tuple[str, ...] = ()
 
     @classmethod
     @abstractmethod
-    def build_policy(cls, preset: str) -> RecurrentActorCritic:
-        """A freshly initialised policy with training preset ``preset``'s network sizes."""
+    def build_policy(cls, preset: str, observation_keys: tuple[str, ...] | None = None) -> RecurrentActorCritic:
+        """A freshly initialised policy with training preset ``preset``'s network sizes, reading
+        ``observation_keys`` (default: the declared ``observation_keys``)."""
 
     @classmethod
-    def from_policy(cls, policy: RecurrentActorCritic, training_steps: int | None = None) -> LearnedAgent:
+    def observation_keys_for(cls, task_observations: tuple[str, ...]) -> tuple[str, ...]:
+        """The keys a policy trained on a task with ``task_observations`` reads."""
+        return (*cls.observation_keys, *(k for k in cls.optional_observation_keys if k in task_observations))
+
+    @classmethod
+    def from_policy(cls, policy: RecurrentActorCritic, training_steps: int | None = None,
+                    observation_keys: tuple[str, ...] | None = None) -> LearnedAgent:
         """An agent acting with an in-memory ``policy`` (validation during training)."""
-        return cls(policy=policy, training_steps=training_steps)
+        agent = cls(policy=policy, training_steps=training_steps)
+        agent.observation_keys = tuple(observation_keys or cls.observation_keys)
+        return agent
 
     def __init__(self, checkpoint: str | None = None, policy: RecurrentActorCritic | None = None,
                  training_steps: int | None = None):
@@ -66,7 +78,8 @@ class LearnedAgent(ABC):
                                  f"--agent {self.name} --task TASK --out RUN_DIR` and pass --checkpoint "
                                  "RUN_DIR/best.pt.")
         payload = load_checkpoint(checkpoint, agent=self.name)
-        policy = self.build_policy(payload["preset"])
+        self.observation_keys = tuple(payload.get("observation_keys") or type(self).observation_keys)
+        policy = self.build_policy(payload["preset"], self.observation_keys)
         try:
             policy.load_state_dict(payload["policy"])
         except (RuntimeError, KeyError) as exc:

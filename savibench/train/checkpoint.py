@@ -8,6 +8,7 @@ A checkpoint is a dict of tensors, numbers, strings, lists and dicts only, so it
     agent, agent_version        the agent plugin it trains
     task, preset                task name, training preset (network widths)
     config                      the resolved TrainConfig as a dict
+    observation_keys            the observations the policy reads (absent in early checkpoints: the agent's)
     update, steps, episodes     counters after the update it was written at
     wall_seconds, world_size    training time so far, number of DD-PPO workers
     policy, optimizer           state dicts
@@ -41,13 +42,13 @@ def save_checkpoint(path: Path, payload: dict) -> None:
 
 
 _EXPORTED_KEYS = ("format", "format_version", "agent", "agent_version", "task", "preset", "config", "update",
-                  "steps", "episodes", "wall_seconds", "world_size", "best_val_spl")
+                  "steps", "episodes", "wall_seconds", "world_size", "best_val_spl", "observation_keys")
 
 
 def export_weights(checkpoint: str | Path, out: str | Path) -> dict:
     """Write ``checkpoint``'s policy in float16 with its header to ``out`` (atomically); the written payload."""
     payload = load_checkpoint(checkpoint)
-    exported = {key: payload[key] for key in _EXPORTED_KEYS}
+    exported = {key: payload[key] for key in _EXPORTED_KEYS if key in payload}
     exported["policy"] = {name: value.half() if value.is_floating_point() else value
                           for name, value in payload["policy"].items()}
     exported["exported"] = True

@@ -140,6 +140,8 @@ class Trainer:
             raise SavibenchError(f"agent {config.agent!r} needs observation {missing[0]!r}, which task "
                                  f"{task.name!r} does not give ({', '.join(task.observations)}).")
         self.task_name = task.name
+        keys_for = getattr(self.agent_class, "observation_keys_for", None)
+        self.observation_keys = tuple(keys_for(task.observations) if keys_for else self.agent_class.observation_keys)
         saved_config, saved = self.workers.from_main(lambda: self._prepare_run_dir(config, resume))
         if saved_config is not None:
             steps = config.steps if config.steps is not None else saved_config["steps"]
@@ -147,7 +149,8 @@ class Trainer:
         self.config = config.resolved()
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.config.seed)
-            self.policy = self.agent_class.build_policy(self.config.preset).to(self.config.device)
+            policy = self.agent_class.build_policy(self.config.preset, self.observation_keys)
+            self.policy = policy.to(self.config.device)
         self.workers.broadcast_parameters(self.policy)
         sync = self.workers.average_gradients if self.workers.distributed else None
         self.ppo = PPO(self.policy, self.config.ppo, sync_gradients=sync)
@@ -166,7 +169,8 @@ class Trainer:
     # --- run directory ---------------------------------------------------------------------
     def _run_header(self) -> dict:
         return {"agent": self.config.agent, "agent_version": str(self.agent_class.version), "task": self.task_name,
-                "preset": self.config.preset, "world_size": self.workers.world_size, "config": self.config.to_dict()}
+                "preset": self.config.preset, "world_size": self.workers.world_size,
+                "observation_keys": list(self.observation_keys), "config": self.config.to_dict()}
 
     def _prepare_run_dir(self, config: TrainConfig, resume: bool) -> tuple[dict | None, dict | None]:
         """Check ``run_dir`` can be written and, on resume, holds this run: its saved configuration and
@@ -224,7 +228,8 @@ class Trainer:
         rng = self.workers.gather({"numpy": self.rng.bit_generator.state, "torch": self.sampler.get_state()})
         return {"format": checkpoints.FORMAT, "format_version": checkpoints.FORMAT_VERSION, "agent": self.config.agent,
                 "agent_version": str(self.agent_class.version), "task": self.task_name, "preset": self.config.preset,
-                "config": self.config.to_dict(), "update": self.update, "steps": self.steps,
+                "config": self.config.to_dict(), "observation_keys": list(self.observation_keys),
+                "update": self.update, "steps": self.steps,
                 "episodes": self.episodes, "wall_seconds": self.wall_seconds,
                 "world_size": self.workers.world_size,
                 "policy": {k: v.detach().cpu().clone() for k, v in self.policy.state_dict().items()},
@@ -236,7 +241,7 @@ class Trainer:
         """Build the train-split envs and start their episodes (``run`` does it; call it before ``train_update``)."""
         config = self.config
         runtime = TaskRuntime(config.task, split="train", episode_count=config.episodes)
-        self.env = BatchedAudioNavEnv(config.num_envs, runtime=runtime)
+        self.env = BatchedAudioNavEnv(config.num_envs, runtime=runtime, observation_keys=self.observation_keys)
         observations, infos = self.env.reset(seed=_derived_seed(config.seed, self.workers.rank, self.update))
         self.hidden = self.policy.initial_state(config.num_envs)
         self.storage = RolloutStorage(config.ppo.rollout_steps, self._inputs(observations, infos), self.hidden)
@@ -245,7 +250,7 @@ class Trainer:
 
     def _inputs(self, observations: dict, infos: dict) -> dict[str, torch.Tensor]:
         privileged = {key: infos["privileged"][key] for key in self.agent_class.privileged_keys}
-        inputs = policy_inputs(observations, privileged, self.agent_class.observation_keys,
+        inputs = policy_inputs(observations, privileged, self.observation_keys,
                                self.agent_class.privileged_keys)
         return {key: value.to(self.config.device) for key, value in inputs.items()}
 
@@ -320,7 +325,8 @@ class Trainer:
         runtime = self._val_runtime
         mine = runtime.episodes[self.workers.rank :: self.workers.world_size]
         records: list[dict] = []
-        agent = self.agent_class.from_policy(self.policy, training_steps=self.steps)
+        agent = self.agent_class.from_policy(self.policy, training_steps=self.steps,
+                                             observation_keys=self.observation_keys)
         if mine:
             run_episodes(agent, runtime, mine, config.seed, getattr(self.agent_class, "perfect_stopping", False),
                          min(config.num_envs, len(mine)), records.append)
