@@ -21,7 +21,7 @@ import torch.distributed as dist
 
 from savibench.errors import SavibenchError
 from savibench.train.checkpoint import load_checkpoint, save_checkpoint
-from savibench.train.curves import plot_training
+from savibench.train.curves import plot_runs, plot_training
 from savibench.train.distributed import Workers
 from savibench.train.ppo import PPO, PPOConfig
 from savibench.train.trainer import TrainConfig, Trainer
@@ -85,6 +85,7 @@ def test_training_runs_and_an_update_reduces_the_loss_on_a_fixed_batch(trained_r
     assert ((log_probs - batch.old_log_probs) * batch.advantages).mean() > 0  # towards better-than-expected actions
     assert ((values - batch.returns) ** 2).mean() < ((batch.old_values - batch.returns) ** 2).mean()
     assert plot_training(run_dir).stat().st_size > 10_000
+    assert plot_runs([run_dir, run_dir], run_dir / "both.png").stat().st_size > 10_000
 
 
 def test_checkpoint_round_trips_with_weights_only_and_loads_into_the_agent(trained_run):

@@ -110,10 +110,19 @@ def train_command(
 
 
 def plot_training_command(
-    run_dir: Path = typer.Argument(..., help="Run directory written by `savibench train --out RUN_DIR`."),
-    out: Path = typer.Option(None, "--out", help="PNG to write (default RUN_DIR/training.png)."),
+    run_dirs: list[Path] = typer.Argument(..., help="Run directories written by `savibench train --out RUN_DIR`; "
+                                          "several are overlaid in one figure."),
+    out: Path = typer.Option(None, "--out", help="PNG to write (default RUN_DIR/training.png; required for several "
+                             "runs)."),
 ) -> None:
-    """Learning curves of a training run: success, SPL, reward, losses, entropy, throughput."""
-    from savibench.train.curves import plot_training
+    """Learning curves of a training run (success, SPL, reward, losses, entropy, throughput), or of several
+    runs overlaid (success, SPL, reward, episode length)."""
+    from savibench.errors import SavibenchError
+    from savibench.train.curves import plot_runs, plot_training
 
-    console.print(f"wrote {plot_training(run_dir, out)}")
+    if len(run_dirs) == 1:
+        console.print(f"wrote {plot_training(run_dirs[0], out)}")
+        return
+    if out is None:
+        raise SavibenchError("several run directories make one figure; say where with --out FILE.png.")
+    console.print(f"wrote {plot_runs(run_dirs, out)}")

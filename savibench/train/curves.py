@@ -3,7 +3,8 @@
 Six panels against env steps: success and SPL (training episodes, smoothed over updates, with the
 validation points on top), episode reward, the PPO losses, the policy entropy, and throughput.
 A training curve point is the mean over the episodes that ended in that update; updates in which
-no episode ended leave a gap.
+no episode ended leave a gap. :func:`plot_runs` overlays several runs (seeds, agents) on success,
+SPL, reward and mean episode length.
 """
 
 from __future__ import annotations
@@ -88,6 +89,36 @@ def plot_training(run_dir: str | Path, out: str | Path | None = None) -> Path:
         ax.grid(alpha=0.3)
     fig.suptitle(f"training run {Path(run_dir).resolve().name}")
     fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
+def plot_runs(run_dirs: list[str | Path], out: str | Path, labels: list[str] | None = None) -> Path:
+    """Overlay several runs' smoothed success, SPL, episode reward and episode length (PNG at ``out``)."""
+    runs = [read_metrics(run_dir)[0] for run_dir in run_dirs]
+    labels = labels or [Path(run_dir).resolve().name for run_dir in run_dirs]
+    fig, axes = plt.subplots(1, 4, figsize=(17, 4.2), dpi=120)
+    panels = (("success", "Success (%)", 100), ("spl", "SPL (%)", 100), ("reward", "episode reward", 1),
+              ("length", "env steps per episode", 1))
+    for train, label in zip(runs, labels, strict=True):
+        window = max(1, len(train) // 20)
+        for ax, (key, title, scale) in zip(axes, panels, strict=True):
+            steps = np.array([r["steps"] for r in train], dtype=float)
+            ended = np.array([r.get("update_episodes") or 0 for r in train], dtype=float)
+            # Over each window: steps / episodes, or the mean over its episodes (not over its updates).
+            total = np.diff([0.0, *steps]) if key == "length" else np.nan_to_num(_series(train, key)[1]) * ended
+            with np.errstate(invalid="ignore", divide="ignore"):
+                curve = np.where(smoothed(ended, window) > 0, smoothed(total, window) / smoothed(ended, window), np.nan)
+            ax.plot(steps, curve * scale, label=label)
+            ax.set_title(f"{title}, training episodes")
+    for ax in axes:
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
     plt.close(fig)
