@@ -9,9 +9,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from savibench.errors import SavibenchError
 from savibench.sim.scene import Scene
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3  # the task's actions; the envs import them from here
+
+
+def bad_action(action: object, what: str = "action") -> SavibenchError:
+    """The one-line error for an action outside the task's four."""
+    return SavibenchError(f"{what} {action!r} is out of range; allowed: 0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, "
+                          "3 TURN_RIGHT.")
 
 
 def geodesic_actions(scene: Scene, goal_distance: np.ndarray) -> np.ndarray:

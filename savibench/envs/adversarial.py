@@ -55,6 +55,7 @@ from savibench.envs.core import EpisodeState
 from savibench.envs.runtime import TaskRuntime
 from savibench.envs.spaces import ACTION_SPACE, observation_space
 from savibench.errors import SavibenchError
+from savibench.planning import bad_action
 from savibench.sim.types import HEADING_VECTORS
 
 NAVIGATOR, ATTACKER = "navigator", "attacker"
@@ -136,8 +137,7 @@ class AdversarialAudioNavEnv(ParallelEnv):
                                  f"0..{len(self.distractors) - 1}, gain level 0..{len(self.gain_levels) - 1}].")
         navigation = actions[NAVIGATOR]
         if not ACTION_SPACE.contains(np.int64(navigation) if np.isscalar(navigation) else navigation):
-            raise SavibenchError(f"navigator action {navigation!r} is out of range; allowed: 0 STOP, "
-                                 "1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT.")
+            raise bad_action(navigation, "navigator action")
         self.attacker.command = tuple(int(v) for v in command)
         rewards, terminated, truncated, step_infos = self.batch.step(np.array([navigation]))
         reward, ended = float(rewards[0]), bool(terminated[0] or truncated[0])

@@ -43,6 +43,7 @@ from savibench.envs.core import NavigationBatch
 from savibench.envs.runtime import TaskRuntime
 from savibench.envs.spaces import ACTION_SPACE, observation_space
 from savibench.errors import SavibenchError
+from savibench.planning import bad_action
 
 
 def make_batch(runtime: TaskRuntime, num_envs: int, observation_keys: tuple[str, ...] | None = None
@@ -84,8 +85,7 @@ class SemanticAudioNavEnv(gym.Env):
     def step(self, action):
         """Take one action; returns (obs, reward, terminated, truncated, info)."""
         if not self.action_space.contains(np.int64(action) if np.isscalar(action) else action):
-            raise SavibenchError(f"action {action!r} is out of range; allowed: 0 STOP, 1 MOVE_FORWARD, "
-                                 "2 TURN_LEFT, 3 TURN_RIGHT.")
+            raise bad_action(action)
         rewards, terminated, truncated, infos = self.batch.step(np.array([action]))
         return self._obs(), float(rewards[0]), bool(terminated[0]), bool(truncated[0]), infos[0]
 

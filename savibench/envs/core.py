@@ -16,7 +16,7 @@ import numpy as np
 from savibench.episodes import Episode
 from savibench.errors import SavibenchError
 from savibench.metrics import EpisodeOutcome, episode_metrics
-from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT, geodesic_actions
+from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT, bad_action, geodesic_actions
 from savibench.sim.audio import SPECTROGRAM_SHAPE, AudioRenderer, SoundSource
 from savibench.sim.scene import Scene
 from savibench.sim.semantics import CATEGORIES, CATEGORY_INDEX
@@ -109,8 +109,7 @@ class NavigationBatch:
 
     def _step_one(self, s: EpisodeState, action: int) -> tuple[float, bool, bool]:
         if action not in (STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT):
-            raise SavibenchError(f"action {action!r} is out of range; allowed: 0 STOP, 1 MOVE_FORWARD, "
-                                 "2 TURN_LEFT, 3 TURN_RIGHT.")
+            raise bad_action(action)
         before = float(s.goal_distance[s.node])
         s.actions.append(action)
         s.steps += 1
