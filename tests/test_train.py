@@ -129,6 +129,18 @@ def test_exported_weights_are_float16_small_and_evaluate_like_the_checkpoint(tra
         assert torch.allclose(value, full.policy.state_dict()[name], rtol=1e-3, atol=1e-4)
 
 
+def test_shipped_weights_load_by_default_and_say_how_they_were_trained():
+    from savibench_agents.chen import ChenAgent
+    from savibench_agents.objectgoal import ObjectGoalAgent
+
+    for agent_class in (ChenAgent, ObjectGoalAgent):
+        path = agent_class.default_checkpoint
+        assert path is not None and path.endswith("-unheard-cpu.pt") and os.path.getsize(path) < 10_000_000
+        agent = agent_class()
+        assert agent.budget["training_task"] == "unheard" and agent.budget["training_preset"] == "cpu"
+        assert agent.budget["training_steps"] > 100_000 and agent.observation_keys == agent_class.observation_keys
+
+
 def test_a_fresh_policy_rarely_stops_and_reads_audio_as_log_levels():
     from savibench_agents.chen import ChenAgent
 
@@ -149,6 +161,9 @@ def test_bad_checkpoints_give_one_line_errors(trained_run, tmp_path):
     from savibench_agents.chen import ChenAgent
     from savibench_agents.objectgoal import ObjectGoalAgent
 
+    class Unshipped(ChenAgent):
+        default_checkpoint = None
+
     _, run_dir = trained_run
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"not a checkpoint")
@@ -157,7 +172,7 @@ def test_bad_checkpoints_give_one_line_errors(trained_run, tmp_path):
     relabelled = tmp_path / "relabelled.pt"
     save_checkpoint(relabelled, {**load_checkpoint(run_dir / "checkpoint.pt"), "agent": "objectgoal"})
     cases = [(lambda: ChenAgent(checkpoint=str(tmp_path / "missing.pt")), "does not exist"),
-             (lambda: ChenAgent(), "has no shipped checkpoint"),
+             (lambda: Unshipped(), "has no shipped checkpoint"),
              (lambda: ChenAgent(checkpoint=str(garbage)), "cannot be read"),
              (lambda: ChenAgent(checkpoint=str(foreign)), "is not a savibench training checkpoint"),
              (lambda: ObjectGoalAgent(checkpoint=str(run_dir / "best.pt")), "trained for agent 'chen', not"),
