@@ -285,3 +285,11 @@ def test_cli_errors_are_one_line(tmp_path):
                              "--out", str(tmp_path / "out.pt")], capture_output=True, text=True,
                             env={**os.environ, "COLUMNS": "300"})
     assert export.returncode == 2 and "does not exist" in export.stderr and "Traceback" not in export.stderr
+
+
+def test_training_benchmark_reports_its_figures():
+    from savibench.bench.train_bench import run_train_bench
+
+    r = run_train_bench(agent="objectgoal", num_envs=2, episodes=1, updates=1, warmup=0, threads=1)
+    assert r["steps_per_second"] > 0 and r["rollout_steps"] == 64 and r["flops_per_step"] > 1e6
+    assert abs(sum(r["shares"].values()) - 1.0) < 0.2 and r["top"]

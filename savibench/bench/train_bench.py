@@ -69,7 +69,7 @@ def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int = 16
     peak = matmul_peak_gflops(threads)
     achieved = flops_per_step * steps_per_second / 1e9
     return {"agent": agent, "preset": preset, "num_envs": num_envs, "episodes": episodes, "threads": threads,
-            "rollout_steps": config.ppo.rollout_steps, "steps_per_second": steps_per_second,
+            "rollout_steps": trainer.config.ppo.rollout_steps, "steps_per_second": steps_per_second,
             "shares": shares, "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             "flops_per_step": flops_per_step, "achieved_gflops": achieved, "matmul_peak_gflops": peak,
             "policy_gflops": achieved / max(shares["act"] + shares["update"], 1e-9),
