@@ -98,6 +98,7 @@ def _resume(out: Path | None, header: dict) -> dict[str, dict]:
     if out is None or not out.exists():
         return {}
     old = load_results(out)
+    old["agent"] = {"checkpoint_shipped": False, **old["agent"]}  # files written before the field existed
     same = all(old.get(k) == header.get(k) for k in ("agent", "task", "split", "seed", "perfect_stopping",
                                                        "dataset"))
     if not same:

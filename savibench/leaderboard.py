@@ -192,7 +192,10 @@ def _file_sha256(path: Path) -> str:
 def _checkpoint_problem(agent: dict) -> str | None:
     checkpoint = agent.get("checkpoint")
     if checkpoint is None and agent.get("checkpoint_shipped"):
-        shipped = getattr(get_plugin(agent["name"]).load(), "default_checkpoint", None)
+        try:
+            shipped = getattr(get_plugin(agent["name"]).load(), "default_checkpoint", None)
+        except SavibenchError as exc:
+            return str(exc)
         if shipped is None or _file_sha256(Path(shipped)) != agent.get("checkpoint_sha256"):
             return f"the installed {agent['name']} does not ship the checkpoint that was evaluated (sha256 differs)"
         return None

@@ -116,24 +116,35 @@ def test_vector_infos_match_the_single_env_infos_stacked(unheard_runtime):
         infos = {k: v for k, v in infos.items() if not k.lstrip("_").startswith("final")}
 
 
-def test_geodesic_action_table_walks_shortest_paths(unheard_runtime):
+def _reference_geodesic_action(scene, goal_distance, node, heading):
+    """The per-node search the table replaced: of the moves that get closer, the fewest turns, lowest heading."""
+    if goal_distance[node] == 0:
+        return STOP
+    best = None
+    for h in range(4):
+        target = scene.forward_table[node, h]
+        if target >= 0 and goal_distance[target] < goal_distance[node]:
+            cost = min((h - heading) % 4, 4 - (h - heading) % 4)
+            best = (cost, h) if best is None or cost < best[0] else best
+    if best is None:
+        return STOP
+    if best[1] == heading:
+        return 1
+    return 2 if (best[1] - heading) % 4 in (1, 2) else 3  # TURN_LEFT takes h to h + 1
+
+
+def test_geodesic_action_table_matches_the_per_node_search(unheard_runtime):
     from savibench.planning import geodesic_actions
 
     batch = make_batch(unheard_runtime, 1)
-    batch.reset_env(0, unheard_runtime.episodes[0])
-    s = batch.states[0]
-    table = geodesic_actions(s.scene, s.goal_distance)
-    assert table.shape == (s.scene.num_nodes, 4)
-    for node in range(s.scene.num_nodes):
-        for heading in range(4):
-            action = table[node, heading]
-            if s.goal_distance[node] == 0:
-                assert action == STOP
-            elif action == 1:  # a forward move must bring the agent one metre closer
-                assert s.goal_distance[s.scene.forward(node, heading)] < s.goal_distance[node]
-            else:  # a turn only where no forward move from here is closer
-                ahead = s.scene.forward(node, heading)
-                assert action in (2, 3) and not s.goal_distance[ahead] < s.goal_distance[node]
+    for episode in unheard_runtime.episodes:
+        batch.reset_env(0, episode)
+        s = batch.states[0]
+        table = geodesic_actions(s.scene, s.goal_distance)
+        assert table.shape == (s.scene.num_nodes, 4)
+        reference = [[_reference_geodesic_action(s.scene, s.goal_distance, n, h) for h in range(4)]
+                     for n in range(s.scene.num_nodes)]
+        assert np.array_equal(table, reference)
 
 
 def test_bad_input(unheard_runtime):

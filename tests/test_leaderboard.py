@@ -281,3 +281,17 @@ def test_cli_submit_show_compare(tmp_path):
     assert compared.exit_code == 0 and "+0.0 pts" in compared.output
     missing = runner.invoke(app, ["show", "--task", "heard", "--root", str(root)])
     assert isinstance(missing.exception, SavibenchError)
+
+
+def test_a_shipped_checkpoint_is_matched_by_hash_wherever_the_agent_is_installed():
+    import hashlib
+    from pathlib import Path
+
+    from savibench_agents.chen import ChenAgent
+
+    from savibench.leaderboard import _checkpoint_problem
+
+    digest = hashlib.sha256(Path(ChenAgent.default_checkpoint).read_bytes()).hexdigest()
+    shipped = {"name": "chen", "checkpoint": None, "checkpoint_shipped": True, "checkpoint_sha256": digest}
+    assert _checkpoint_problem(shipped) is None
+    assert "does not ship" in _checkpoint_problem({**shipped, "checkpoint_sha256": "0" * 64})

@@ -20,6 +20,7 @@ import torch
 import torch.distributed as dist
 
 from savibench.errors import SavibenchError
+from savibench.evaluate import EvalConfig, evaluate
 from savibench.train.checkpoint import load_checkpoint, save_checkpoint
 from savibench.train.curves import plot_runs, plot_training
 from savibench.train.distributed import Workers
@@ -293,3 +294,21 @@ def test_training_benchmark_reports_its_figures():
     r = run_train_bench(agent="objectgoal", num_envs=2, episodes=1, updates=1, warmup=0, threads=1)
     assert r["steps_per_second"] > 0 and r["rollout_steps"] == 64 and r["flops_per_step"] > 1e6
     assert abs(sum(r["shares"].values()) - 1.0) < 0.2 and r["top"]
+
+
+def test_chen_reads_the_target_category_where_the_task_gives_it(trained_run, tmp_path):
+    from savibench_agents.chen import ChenAgent
+
+    run_dir = tmp_path / "distractor"
+    Trainer(small_config(task="distractor", updates=1), run_dir).run()
+    payload = load_checkpoint(run_dir / "checkpoint.pt")
+    assert payload["observation_keys"] == ["rgb", "depth", "spectrogram", "category"]
+    agent = ChenAgent(checkpoint=str(run_dir / "checkpoint.pt"))
+    assert agent.observation_keys == ("rgb", "depth", "spectrogram", "category")
+    with pytest.raises(SavibenchError, match="needs observation 'category'"):  # unheard does not give it
+        evaluate(EvalConfig(task="unheard", agent="chen", checkpoint=str(run_dir / "checkpoint.pt"), num_episodes=1))
+    _, unheard_run = trained_run  # a checkpoint written before policies recorded their keys
+    older = tmp_path / "older.pt"
+    save_checkpoint(older, {k: v for k, v in load_checkpoint(unheard_run / "checkpoint.pt").items()
+                            if k != "observation_keys"})
+    assert ChenAgent(checkpoint=str(older)).observation_keys == ChenAgent.observation_keys

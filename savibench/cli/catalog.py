@@ -103,7 +103,8 @@ def list_agents() -> None:
 
 @agents_app.command("export")
 def export_agent_weights(
-    checkpoint: Path = typer.Argument(..., help="A checkpoint written by `savibench train` (or its RUN_DIR)."),
+    checkpoint: Path = typer.Argument(..., help="A checkpoint written by `savibench train` (RUN_DIR/best.pt, or "
+                                      "RUN_DIR or RUN_DIR/checkpoint.pt for the latest)."),
     out: Path = typer.Option(..., "--out", help="File to write: the policy in float16 with the run's header."),
 ) -> None:
     """Export a trained policy for shipping: float16 weights, no optimizer state (evaluates, cannot resume)."""

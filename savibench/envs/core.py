@@ -237,7 +237,7 @@ class NavigationBatch:
         info = {"episode_id": objects([s.episode.episode_id for s in states]),
                 "scene_id": objects([s.episode.scene_id for s in states]), "privileged": privileged}
         for part in (privileged, info):
-            part.update({f"_{key}": present for key in list(part)})
+            part.update({f"_{key}": present.copy() for key in list(part)})
         return info
 
     def outcome(self, i: int) -> EpisodeOutcome:

@@ -143,6 +143,8 @@ class Trainer:
         keys_for = getattr(self.agent_class, "observation_keys_for", None)
         self.observation_keys = tuple(keys_for(task.observations) if keys_for else self.agent_class.observation_keys)
         saved_config, saved = self.workers.from_main(lambda: self._prepare_run_dir(config, resume))
+        if saved is not None:  # a resumed policy reads what it was built for (checkpoints before keys: the agent's)
+            self.observation_keys = tuple(saved.get("observation_keys") or self.agent_class.observation_keys)
         if saved_config is not None:
             steps = config.steps if config.steps is not None else saved_config["steps"]
             config = dataclasses.replace(TrainConfig.from_dict(saved_config), steps=steps)
