@@ -338,7 +338,8 @@ def _flags(entry: dict) -> str:
     return "; ".join(flags)
 
 
-def _budget(entry: dict) -> str:
+def budget_text(entry: dict) -> str:
+    """The training budget of a leaderboard entry or results file, e.g. ``0.91M steps (cpu preset, 1.5 h, seed 0)``."""
     budget = entry.get("budget") or {}
     steps = budget.get("training_steps")
     if steps is None:
@@ -360,7 +361,7 @@ _COLUMNS = ("#", "Agent", *METRIC_LABELS.values(), "Episodes", "Budget", "Status
 def _rows(board: dict) -> list[list[str]]:
     entries = sorted(board["entries"], key=lambda e: -e["aggregate"]["success"]["mean"])
     return [[str(rank), f"{entry_label(e)} {e['agent_version']}",
-             *(format_metric(m, e["aggregate"][m]) for m in METRICS), str(e["num_episodes"]), _budget(e),
+             *(format_metric(m, e["aggregate"][m]) for m in METRICS), str(e["num_episodes"]), budget_text(e),
              e["status"], _flags(e)] for rank, e in enumerate(entries, 1)]
 
 

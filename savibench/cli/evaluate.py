@@ -15,7 +15,9 @@ console = Console()
 
 
 def results_table(results: dict) -> Table:
-    """The headline metrics of a results dict with their 95% intervals."""
+    """The headline metrics of a results dict with their 95% intervals, and what produced them."""
+    from savibench.leaderboard import budget_text
+
     flags = []
     if results["perfect_stopping"]:
         flags.append("perfect stopping")
@@ -33,6 +35,11 @@ def results_table(results: dict) -> Table:
     dataset, sim = results["dataset"], results["simulator"]
     table.caption = (f"dataset {dataset['episodes_hash']}, sounds {dataset['sound_bank_hash']}, "
                      f"simulator {sim['generator_version']}/{sim['acoustics_version']}")
+    agent = results["agent"]
+    if agent.get("checkpoint_sha256"):
+        source = "shipped weights" if agent.get("checkpoint_shipped") else agent.get("checkpoint")
+        table.caption += (f"\n{source} {agent['checkpoint_sha256'][:12]}, trained "
+                          f"{escape(budget_text(results))}")
     return table
 
 
