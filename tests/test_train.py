@@ -258,6 +258,10 @@ def test_objectgoal_trains_on_the_privileged_category_with_perfect_stopping(tmp_
     trainer = Trainer(small_config("objectgoal", updates=1), tmp_path)
     assert trainer.run()["steps"] == STEPS_PER_UPDATE
     assert trainer.storage.inputs.keys() == {"rgb", "depth", "category"}
+    assert not (trainer.storage.actions == 0).any()  # perfect stopping: its policy never STOPs itself
+    first = {key: value[:1] for key, value in trainer.storage.inputs.items()}
+    logits, _, _ = trainer.policy(first, trainer.policy.initial_state(2), torch.ones(1, 2))
+    assert torch.softmax(logits, -1)[..., 0].max() == 0 and torch.isfinite(torch.log_softmax(logits, -1)).all()
 
 
 def test_bad_input_errors(trained_run, tmp_path):

@@ -4,7 +4,9 @@ The SAVi paper's baseline for what vision and the goal's category alone achieve.
 category from the privileged key ``category`` (``info["privileged"]["category"]``, an index into
 :data:`savibench.sim.semantics.CATEGORIES`) on every task, and is trained and evaluated with
 *perfect stopping*: the evaluator issues STOP for it on a goal view point (``--perfect-stopping``),
-so it only has to get there. Both are privileged; results files and leaderboards say so.
+so it only has to get there. Both are privileged; results files and leaderboards say so. Its policy
+has no STOP of its own (version 1.1; 1.0 could STOP and ended 94 % of its test episodes that way,
+below Random, which never STOPs).
 
 Sizes per training preset (``--preset``):
     paper   conv channels 32-64-32, 512-wide visual embedding, GRU 512 (the paper's)
@@ -48,7 +50,7 @@ class ObjectGoalAgent(LearnedAgent):
     """Vision plus the true category, with perfect stopping."""
 
     name = "objectgoal"
-    version = "1.0"
+    version = "1.1"
     observation_keys: tuple[str, ...] = ("rgb", "depth")
     default_checkpoint = shipped_weights("savibench_agents", "objectgoal-unheard-cpu.pt")
     privileged_keys: tuple[str, ...] = ("category",)
@@ -58,4 +60,4 @@ class ObjectGoalAgent(LearnedAgent):
     def build_policy(cls, preset: str, observation_keys: tuple[str, ...] | None = None) -> RecurrentActorCritic:
         """A fresh ObjectGoal policy with ``preset``'s widths."""
         sizes = network_sizes(preset)
-        return RecurrentActorCritic(CategoryVisualEncoder(sizes), sizes.hidden)
+        return RecurrentActorCritic(CategoryVisualEncoder(sizes), sizes.hidden, can_stop=False)

@@ -25,6 +25,7 @@ STOP_ACTION = 0
 # follow the sound; from -2.5 it still first drifts towards STOP, then learns to walk towards the
 # sound (savibench's choice; the official code starts from zero).
 INITIAL_STOP_LOGIT = -2.5
+NO_STOP_LOGIT = -1e4  # the STOP logit of a policy that cannot STOP: probability exp(-1e4) = 0
 
 
 def policy_inputs(observations: dict[str, np.ndarray], privileged: dict[str, np.ndarray],
@@ -67,9 +68,13 @@ class GRUStateEncoder(nn.Module):
 class RecurrentActorCritic(nn.Module):
     """Observation encoder -> GRU state encoder -> categorical policy over the 4 actions and a value."""
 
-    def __init__(self, encoder: nn.Module, hidden_size: int, num_actions: int = NUM_ACTIONS):
+    def __init__(self, encoder: nn.Module, hidden_size: int, num_actions: int = NUM_ACTIONS, can_stop: bool = True):
         super().__init__()
         self.encoder = encoder
+        # An agent evaluated with perfect stopping gains nothing from its own STOP (the evaluator stops
+        # it on a goal view point; its own STOP anywhere else is a failure), so its policy can leave
+        # STOP out: the logit is pinned far below the others (not -inf, so that entropies stay finite).
+        self.can_stop = can_stop
         self.hidden_size = hidden_size
         self.state_encoder = GRUStateEncoder(encoder.output_size, hidden_size)
         self.actor = nn.Linear(hidden_size, num_actions)
@@ -91,7 +96,10 @@ class RecurrentActorCritic(nn.Module):
         steps, num_envs = masks.shape
         features = self.encoder({key: value.flatten(0, 1) for key, value in inputs.items()})
         outputs, hidden = self.state_encoder(features.view(steps, num_envs, -1), hidden, masks)
-        return self.actor(outputs), self.critic(outputs).squeeze(-1), hidden
+        logits = self.actor(outputs)
+        if not self.can_stop:
+            logits = logits.index_fill(-1, torch.tensor([STOP_ACTION], device=logits.device), NO_STOP_LOGIT)
+        return logits, self.critic(outputs).squeeze(-1), hidden
 
     @torch.no_grad()
     def act(self, inputs: dict[str, torch.Tensor], hidden: torch.Tensor, masks: torch.Tensor,
