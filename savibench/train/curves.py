@@ -111,6 +111,7 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path, labels: list[str] | N
             total = np.diff([0.0, *steps]) if key == "length" else np.nan_to_num(_series(train, key)[1]) * ended
             with np.errstate(invalid="ignore", divide="ignore"):
                 curve = np.where(smoothed(ended, window) > 0, smoothed(total, window) / smoothed(ended, window), np.nan)
+            curve[: window - 1] = np.nan  # only whole windows: the first few episodes alone say little
             ax.plot(steps, curve * scale, label=label)
             ax.set_title(f"{title}, training episodes")
     for ax in axes:
