@@ -109,10 +109,7 @@ def _resume(out: Path | None, header: dict) -> dict[str, dict]:
 def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect_stopping: bool, num_envs: int,
                  on_record: Callable[[dict], None]) -> None:
     """Play ``episodes`` with ``agent`` in batches of ``num_envs`` slots; ``on_record`` gets each record."""
-    missing = [k for k in agent.observation_keys if k not in runtime.task.observations]
-    if missing:
-        raise SavibenchError(f"agent {agent.name!r} needs observation {missing[0]!r}, which task "
-                             f"{runtime.task.name!r} does not give ({', '.join(runtime.task.observations)}).")
+    runtime.task.require_observations(agent.observation_keys, f"agent {agent.name!r}")
     batch = make_batch(runtime, num_envs, tuple(agent.observation_keys))
     pending = list(episodes)[::-1]
     active: list[int] = []

@@ -41,12 +41,6 @@ def geodesic_actions(scene: Scene, goal_distance: np.ndarray) -> np.ndarray:
     return actions.astype(np.int8)
 
 
-def geodesic_action(scene: Scene, goal_distance: np.ndarray, node: int, heading: int) -> int:
-    """Next action on a shortest (metres) path to the nearest goal node; STOP on a goal node
-    (one entry of :func:`geodesic_actions`)."""
-    return int(geodesic_actions(scene, goal_distance)[node, heading])
-
-
 def fewest_actions_action(scene: Scene, actions_to_go: np.ndarray, node: int, heading: int) -> int:
     """Next action on a fewest-actions path; ``actions_to_go`` is (N, 4) from :func:`fewest_actions`."""
     here = actions_to_go[node, heading]

@@ -44,6 +44,13 @@ class Task:
         """Whether episodes carry a distractor sound."""
         return self.distractors != "none"
 
+    def require_observations(self, keys, reader: str) -> None:
+        """Raise a one-line error naming ``reader`` if any of ``keys`` is not an observation of this task."""
+        missing = [key for key in keys if key not in self.observations]
+        if missing:
+            raise SavibenchError(f"{reader} needs observation {missing[0]!r}, which task {self.name!r} does not "
+                                 f"give ({', '.join(self.observations)}).")
+
 
 _SCHEMA: dict[str, tuple[type, tuple | None]] = {
     "name": (str, None), "description": (str, None), "scene_split": (str, tuple(SPLIT_SIZES)),

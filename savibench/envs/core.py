@@ -214,7 +214,11 @@ class NavigationBatch:
 
     def stacked_info(self) -> dict:
         """The infos of all envs, none of whose episodes has ended, in gymnasium's vector layout: what
-        :func:`savibench.envs.vector.stack_infos` makes of ``[info(i) for i in range(B)]``, built in one pass."""
+        :func:`savibench.envs.vector.stack_infos` makes of ``[info(i) for i in range(B)]``, built in one pass.
+
+        It spells the privileged facts out again, per key over the batch, on purpose: building
+        :meth:`info`'s dict per env and stacking it costs the vector env 5% (10,330 -> 9,800 steps/s on
+        the unheard mix). ``test_vector_infos_match_the_single_env_infos_stacked`` keeps the two equal."""
         states = self.states
         if any(s.done for s in states):
             raise SavibenchError("stacked_info covers running episodes only; use info(i) for ended ones.")

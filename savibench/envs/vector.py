@@ -55,10 +55,7 @@ class BatchedAudioNavEnv(VectorEnv):
         self.runtime = runtime or TaskRuntime(task, split, sound_bank=sound_bank, episode_count=episode_count)
         self.num_envs = num_envs
         keys = tuple(observation_keys or self.runtime.task.observations)
-        unknown_keys = [k for k in keys if k not in self.runtime.task.observations]
-        if unknown_keys:
-            raise SavibenchError(f"observation {unknown_keys[0]!r} is not given by task {self.runtime.task.name!r} "
-                                 f"({', '.join(self.runtime.task.observations)}).")
+        self.runtime.task.require_observations(keys, "the vector env's observation_keys")
         self.batch = make_batch(self.runtime, num_envs, keys)
         self.single_action_space = ACTION_SPACE
         self.single_observation_space = observation_space(keys, max_steps=self.runtime.task.max_steps)

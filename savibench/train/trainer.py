@@ -135,10 +135,7 @@ class Trainer:
             raise SavibenchError(f"agent {config.agent!r} does not train (its class has trains = False); "
                                  "choose a learning agent, e.g. chen or objectgoal.")
         task = load_task(config.task)
-        missing = [k for k in self.agent_class.observation_keys if k not in task.observations]
-        if missing:
-            raise SavibenchError(f"agent {config.agent!r} needs observation {missing[0]!r}, which task "
-                                 f"{task.name!r} does not give ({', '.join(task.observations)}).")
+        task.require_observations(self.agent_class.observation_keys, f"agent {config.agent!r}")
         self.task_name = task.name
         keys_for = getattr(self.agent_class, "observation_keys_for", None)
         self.observation_keys = tuple(keys_for(task.observations) if keys_for else self.agent_class.observation_keys)
