@@ -6,7 +6,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-app = typer.Typer(help="Benchmarks: scene build, audio, env stepping.", no_args_is_help=True)
+app = typer.Typer(help="Benchmarks: scene build, audio, env stepping, training; observation diagnostics.",
+                  no_args_is_help=True)
 console = Console()
 
 
@@ -121,3 +122,59 @@ def train(agent: str = typer.Option("chen", "--agent", help="Learning agent plug
     table.add_row("peak memory (MB)", f"{r['peak_memory_mb']:,.0f}")
     console.print(table)
     console.print("where one update's time goes: " + ", ".join(f"{name} {share:.0%}" for name, share in r["top"]))
+
+
+@app.command()
+def cues(task: str = typer.Option("unheard", "--task", help="Task name or TOML path."),
+         split: str = typer.Option("val", "--split", help="Split whose episodes are walked."),
+         episodes: int = typer.Option(100, "--episodes", help="Episodes of the split to draw from."),
+         steps: int = typer.Option(3000, "--steps", help="Random movements per env."),
+         envs: int = typer.Option(16, "--envs", help="Envs walked together.")) -> None:
+    """What a sounding spectrogram says about the goal: the ILD per oracle action and level per distance."""
+    from savibench.bench.cues import run_cue_bench
+
+    _single_thread()
+    with console.status(f"walking {envs} envs x {steps} random movements on {task} / {split}"):
+        r = run_cue_bench(task=task, split=split, episodes=episodes, steps=steps, num_envs=envs)
+    console.print(f"{r['sounding']:,} sounding steps of {r['steps']:,} random movements ({task}, {split} split)")
+    table = Table("oracle's next action", "ILD 3-8 kHz mean (dB)", "sd (dB)", "steps",
+                  title="interaural level difference (left minus right) by the oracle's next action")
+    for name, (mean, sd, count) in r["ild_by_action"].items():
+        table.add_row(name, f"{mean:+.2f}", f"{sd:.2f}", f"{count:,}")
+    console.print(table)
+    console.print(f"LEFT vs RIGHT separation d' = {r['d_prime']:.2f}; share of steps per ILD band: "
+                  + ", ".join(f"{lo:+.0f}..{hi:+.0f} dB {share:.0%}" for lo, hi, share in r["ild_bands"]))
+    table = Table("geodesic distance (m)", "level mean (dB)", "sd (dB)", "steps",
+                  title=f"received level by distance (correlation {r['level_distance_correlation']:+.2f})")
+    for lo, hi, mean, sd, count in r["level_by_distance"]:
+        table.add_row(f"{lo:.0f}-{hi:.0f}", f"{mean:.1f}", f"{sd:.1f}", f"{count:,}")
+    console.print(table)
+
+
+@app.command()
+def imitation(agent: str = typer.Option("chen", "--agent", help="Learning agent plugin."),
+              task: str = typer.Option("unheard", "--task", help="Task name or TOML path."),
+              preset: str = typer.Option("cpu", "--preset", help="Training preset (network widths)."),
+              steps: int = typer.Option(200_000, "--steps", help="Supervised env steps."),
+              episodes: int = typer.Option(None, "--episodes", help="Train-split episodes (default: the preset's)."),
+              val_episodes: int = typer.Option(100, "--val-episodes", help="Val episodes for the final figures.")
+              ) -> None:
+    """The ceiling of an agent's network on its observations: DAgger imitation of the oracle, then val figures."""
+    from savibench.bench.imitation import run_imitation_bench
+
+    _single_thread()
+    with console.status(f"imitating the oracle with {agent} ({preset}) for {steps:,} steps on {task}"):
+        r = run_imitation_bench(agent=agent, task=task, preset=preset, steps=steps, episodes=episodes,
+                                val_episodes=val_episodes)
+    table = Table("figure", "value", title=f"{agent} ({preset}) imitating the oracle on {task}: {r['steps']:,} "
+                  f"steps, {r['updates']} updates, 1 core")
+    table.add_row("final cross-entropy", f"{r['final_loss']:.3f}")
+    for name, figures in r["agreement"].items():
+        if figures["steps"]:
+            table.add_row(f"agreement with the oracle, {name} steps ({figures['steps']:,})",
+                          f"{figures['accuracy']:.1%} (majority action {figures['majority']:.1%})")
+            if figures["turn_accuracy"] is not None:
+                table.add_row(f"  where the oracle turns, {name}", f"{figures['turn_accuracy']:.1%}")
+    table.add_row(f"val Success / SPL ({r['val_episodes']} episodes)", f"{r['success']:.1%} / {r['spl']:.1%}")
+    table.add_row("val DTG (m)", f"{r['dtg']:.2f}")
+    console.print(table)
