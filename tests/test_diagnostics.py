@@ -16,6 +16,8 @@ def test_cue_statistics_put_the_louder_ear_on_the_side_the_oracle_turns_to():
     assert left[0] > right[0] and r["d_prime"] > 0  # channel 0 is the left ear
     assert math.isclose(sum(share for _, _, share in r["ild_bands"]), 1.0)
     assert sum(count for *_, count in r["level_by_distance"]) == r["sounding"]
+    rooms = r["by_room"]
+    assert rooms["goal room"]["steps"] + rooms["other rooms"]["steps"] == rooms["all"]["steps"] == r["sounding"]
 
 
 def test_imitation_reports_agreement_and_val_navigation():

@@ -9,6 +9,9 @@ target still sounds, reads two cues from the observed spectrogram, as an agent c
   well the cue alone tells which way to turn;
 * the mean level (dB of the magnitude, both ears), per band of geodesic distance to the goal.
 
+The ILD figures are given over all sounding steps and apart for steps in the goal's room and in
+another room, where the sound arrives through doorways and the listener's room's reverberation.
+
 These are the numbers to read when a learner does not pick up the sound: a cue whose d' is well
 below 1 needs many samples to be of any use.
 """
@@ -38,10 +41,12 @@ def run_cue_bench(task: str = "unheard", split: str = "val", episodes: int = 100
     env = BatchedAudioNavEnv(num_envs, runtime=runtime, observation_keys=("spectrogram",))
     rng = np.random.default_rng(seed)
     observations, infos = env.reset(seed=seed)
-    ild, level, oracle, distance = [], [], [], []
+    ild, level, oracle, distance, same_room = [], [], [], [], []
     for _ in range(steps):
         facts = infos["privileged"]
         sounding = np.asarray(facts["sound_on"], dtype=bool)
+        in_goal_room = [s.scene.node_room[s.node] == s.episode.goal_room for s in env.batch.states]
+        same_room.append(np.array(in_goal_room)[sounding])
         high = _decibels(observations["spectrogram"][:, HIGH_BAND])[sounding]
         ild.append(high[:, 0] - high[:, 1])
         level.append(_decibels(observations["spectrogram"])[sounding].mean(axis=1))
@@ -49,7 +54,25 @@ def run_cue_bench(task: str = "unheard", split: str = "val", episodes: int = 100
         distance.append(np.asarray(facts["geodesic_distance"], dtype=float)[sounding])
         observations, _, _, _, infos = env.step(rng.integers(MOVE_FORWARD, TURN_RIGHT + 1, num_envs))
     env.close()
-    ild, level, oracle, distance = (np.concatenate(parts) for parts in (ild, level, oracle, distance))
+    ild, level, oracle, distance, same_room = (np.concatenate(parts)
+                                               for parts in (ild, level, oracle, distance, same_room))
+    everywhere = np.ones(len(ild), dtype=bool)
+    by_room = {where: _ild_by_action(ild[chosen], oracle[chosen])
+               for where, chosen in (("all", everywhere), ("goal room", same_room), ("other rooms", ~same_room))}
+    return {"task": task, "split": split, "steps": steps * num_envs, "sounding": len(ild),
+            "ild_by_action": by_room["all"][0], "d_prime": by_room["all"][1],
+            "by_room": {where: {"steps": int(n), "ild_by_action": figures[0], "d_prime": figures[1]}
+                        for (where, figures), n in zip(by_room.items(), (len(ild), same_room.sum(), (~same_room).sum()),
+                                                       strict=True)},
+            "ild_bands": [(lo, hi, float(np.mean((ild >= lo) & (ild < hi))) if len(ild) else 0.0)
+                          for lo, hi in ILD_BANDS],
+            "level_by_distance": [(lo, hi, float(level[m].mean()), float(level[m].std()), int(m.sum()))
+                                  for lo, hi in DISTANCE_BANDS if (m := (distance >= lo) & (distance < hi)).any()],
+            "level_distance_correlation": float(np.corrcoef(level, distance)[0, 1]) if len(ild) > 1 else float("nan")}
+
+
+def _ild_by_action(ild: np.ndarray, oracle: np.ndarray) -> tuple[dict, float]:
+    """(mean, sd, count) of the ILD per oracle movement, and the LEFT vs RIGHT d' (nan without both)."""
     by_action = {name: (float(ild[oracle == action].mean()), float(ild[oracle == action].std()),
                         int((oracle == action).sum()))
                  for name, action in (("forward", MOVE_FORWARD), ("left", TURN_LEFT), ("right", TURN_RIGHT))
@@ -58,10 +81,4 @@ def run_cue_bench(task: str = "unheard", split: str = "val", episodes: int = 100
     if "left" in by_action and "right" in by_action:
         (mean_l, sd_l, _), (mean_r, sd_r, _) = by_action["left"], by_action["right"]
         d_prime = (mean_l - mean_r) / max(np.sqrt((sd_l**2 + sd_r**2) / 2), 1e-9)
-    return {"task": task, "split": split, "steps": steps * num_envs, "sounding": len(ild),
-            "ild_by_action": by_action, "d_prime": d_prime,
-            "ild_bands": [(lo, hi, float(np.mean((ild >= lo) & (ild < hi))) if len(ild) else 0.0)
-                          for lo, hi in ILD_BANDS],
-            "level_by_distance": [(lo, hi, float(level[m].mean()), float(level[m].std()), int(m.sum()))
-                                  for lo, hi in DISTANCE_BANDS if (m := (distance >= lo) & (distance < hi)).any()],
-            "level_distance_correlation": float(np.corrcoef(level, distance)[0, 1]) if len(ild) > 1 else float("nan")}
+    return by_action, float(d_prime)

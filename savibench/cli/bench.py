@@ -142,7 +142,9 @@ def cues(task: str = typer.Option("unheard", "--task", help="Task name or TOML p
     for name, (mean, sd, count) in r["ild_by_action"].items():
         table.add_row(name, f"{mean:+.2f}", f"{sd:.2f}", f"{count:,}")
     console.print(table)
-    console.print(f"LEFT vs RIGHT separation d' = {r['d_prime']:.2f}; share of steps per ILD band: "
+    console.print("LEFT vs RIGHT separation d': " + ", ".join(
+        f"{where} {part['d_prime']:.2f} ({part['steps']:,} steps)" for where, part in r["by_room"].items()))
+    console.print("share of sounding steps per ILD band: "
                   + ", ".join(f"{lo:+.0f}..{hi:+.0f} dB {share:.0%}" for lo, hi, share in r["ild_bands"]))
     table = Table("geodesic distance (m)", "level mean (dB)", "sd (dB)", "steps",
                   title=f"received level by distance (correlation {r['level_distance_correlation']:+.2f})")
