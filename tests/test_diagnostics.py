@@ -4,12 +4,12 @@ import math
 
 import pytest
 
-from savibench.bench.cues import run_cue_bench
+from savibench.bench.cues import plot_cues, run_cue_bench
 from savibench.bench.imitation import run_imitation_bench
 from savibench.errors import SavibenchError
 
 
-def test_cue_statistics_put_the_louder_ear_on_the_side_the_oracle_turns_to():
+def test_cue_statistics_put_the_louder_ear_on_the_side_the_oracle_turns_to(tmp_path):
     r = run_cue_bench(task="unheard", split="test", episodes=4, steps=60, num_envs=4)
     assert r["steps"] == 240 and 0 < r["sounding"] <= 240
     left, right = r["ild_by_action"]["left"], r["ild_by_action"]["right"]
@@ -18,6 +18,7 @@ def test_cue_statistics_put_the_louder_ear_on_the_side_the_oracle_turns_to():
     assert sum(count for *_, count in r["level_by_distance"]) == r["sounding"]
     rooms = r["by_room"]
     assert rooms["goal room"]["steps"] + rooms["other rooms"]["steps"] == rooms["all"]["steps"] == r["sounding"]
+    assert plot_cues(r, tmp_path / "cues.png").stat().st_size > 10_000
 
 
 def test_imitation_reports_agreement_and_val_navigation():

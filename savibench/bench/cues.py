@@ -13,10 +13,13 @@ The ILD figures are given over all sounding steps and apart for steps in the goa
 another room, where the sound arrives through doorways and the listener's room's reverberation.
 
 These are the numbers to read when a learner does not pick up the sound: a cue whose d' is well
-below 1 needs many samples to be of any use.
+below 1 needs many samples to be of any use. ``samples`` keeps the per-step values (numpy arrays)
+that :func:`plot_cues` draws.
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 
@@ -68,7 +71,8 @@ def run_cue_bench(task: str = "unheard", split: str = "val", episodes: int = 100
                           for lo, hi in ILD_BANDS],
             "level_by_distance": [(lo, hi, float(level[m].mean()), float(level[m].std()), int(m.sum()))
                                   for lo, hi in DISTANCE_BANDS if (m := (distance >= lo) & (distance < hi)).any()],
-            "level_distance_correlation": float(np.corrcoef(level, distance)[0, 1]) if len(ild) > 1 else float("nan")}
+            "level_distance_correlation": float(np.corrcoef(level, distance)[0, 1]) if len(ild) > 1 else float("nan"),
+            "samples": {"ild": ild, "oracle": oracle, "same_room": same_room, "level": level, "distance": distance}}
 
 
 def _ild_by_action(ild: np.ndarray, oracle: np.ndarray) -> tuple[dict, float]:
@@ -82,3 +86,38 @@ def _ild_by_action(ild: np.ndarray, oracle: np.ndarray) -> tuple[dict, float]:
         (mean_l, sd_l, _), (mean_r, sd_r, _) = by_action["left"], by_action["right"]
         d_prime = (mean_l - mean_r) / max(np.sqrt((sd_l**2 + sd_r**2) / 2), 1e-9)
     return by_action, float(d_prime)
+
+
+def plot_cues(result: dict, out) -> Path:
+    """Histograms of the 3-8 kHz ILD per oracle movement, in the goal's room and elsewhere; level against
+    distance. Writes the PNG ``out`` and returns its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    samples = result["samples"]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    bins = np.linspace(-10, 10, 61)
+    rooms = (("goal room", samples["same_room"]), ("other rooms", ~samples["same_room"]))
+    for ax, (where, chosen) in zip(axes[:2], rooms, strict=True):
+        for name, action, colour in (("forward", MOVE_FORWARD, "grey"), ("left", TURN_LEFT, "tab:blue"),
+                                     ("right", TURN_RIGHT, "tab:red")):
+            values = samples["ild"][chosen & (samples["oracle"] == action)]
+            if len(values):
+                ax.hist(values, bins=bins, density=True, histtype="step", color=colour, linewidth=1.5,
+                        label=f"oracle {name} ({len(values):,})")
+        ax.set(title=f"{where}: d' = {result['by_room'][where]['d_prime']:.2f}",
+               xlabel="ILD 3-8 kHz (dB, left - right)", ylabel="density")
+        ax.legend(fontsize=7)
+    axes[2].scatter(samples["distance"], samples["level"], s=3, alpha=0.3)
+    axes[2].set(title=f"level vs distance (r = {result['level_distance_correlation']:+.2f})",
+                xlabel="geodesic distance to the goal (m)", ylabel="mean level (dB)")
+    fig.suptitle(f"what a sounding spectrogram says: {result['task']} / {result['split']}, "
+                 f"{result['sounding']:,} sounding steps of random movements", fontsize=10)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -129,9 +131,11 @@ def cues(task: str = typer.Option("unheard", "--task", help="Task name or TOML p
          split: str = typer.Option("val", "--split", help="Split whose episodes are walked."),
          episodes: int = typer.Option(100, "--episodes", help="Episodes of the split to draw from."),
          steps: int = typer.Option(3000, "--steps", help="Random movements per env."),
-         envs: int = typer.Option(16, "--envs", help="Envs walked together.")) -> None:
+         envs: int = typer.Option(16, "--envs", help="Envs walked together."),
+         out: Path = typer.Option(None, "--out", help="Also draw the ILD histograms and level vs distance here (PNG).")
+         ) -> None:
     """What a sounding spectrogram says about the goal: the ILD per oracle action and level per distance."""
-    from savibench.bench.cues import run_cue_bench
+    from savibench.bench.cues import plot_cues, run_cue_bench
 
     _single_thread()
     with console.status(f"walking {envs} envs x {steps} random movements on {task} / {split}"):
@@ -151,6 +155,8 @@ def cues(task: str = typer.Option("unheard", "--task", help="Task name or TOML p
     for lo, hi, mean, sd, count in r["level_by_distance"]:
         table.add_row(f"{lo:.0f}-{hi:.0f}", f"{mean:.1f}", f"{sd:.1f}", f"{count:,}")
     console.print(table)
+    if out is not None:
+        console.print(f"wrote {plot_cues(r, out)}")
 
 
 @app.command()
