@@ -109,7 +109,8 @@ def plot_cues(result: dict, out) -> Path:
                         label=f"oracle {name} ({len(values):,})")
         ax.set(title=f"{where}: d' = {result['by_room'][where]['d_prime']:.2f}",
                xlabel="ILD 3-8 kHz (dB, left - right)", ylabel="density")
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     axes[2].scatter(samples["distance"], samples["level"], s=3, alpha=0.3)
     axes[2].set(title=f"level vs distance (r = {result['level_distance_correlation']:+.2f})",
                 xlabel="geodesic distance to the goal (m)", ylabel="mean level (dB)")
