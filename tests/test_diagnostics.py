@@ -3,17 +3,23 @@
 import math
 
 import pytest
+import torch
 
-from savibench.bench.cues import plot_cues, run_cue_bench
-from savibench.bench.imitation import run_imitation_bench
+from savibench.bench.cues import HIGH_BAND, plot_cues, run_cue_bench
+from savibench.bench.imitation import _Imitation, imitation_loss, run_imitation_bench
 from savibench.errors import SavibenchError
+from savibench.sim.audio import N_FFT, POOL, SAMPLE_RATE
+
+
+def test_the_high_band_starts_at_3_khz():
+    assert HIGH_BAND.start * POOL * SAMPLE_RATE / N_FFT == 3000.0
 
 
 def test_cue_statistics_put_the_louder_ear_on_the_side_the_oracle_turns_to(tmp_path):
     r = run_cue_bench(task="unheard", split="test", episodes=4, steps=60, num_envs=4)
     assert r["steps"] == 240 and 0 < r["sounding"] <= 240
     left, right = r["ild_by_action"]["left"], r["ild_by_action"]["right"]
-    assert left[0] > right[0] and r["d_prime"] > 0  # channel 0 is the left ear
+    assert left[0] > right[0] and r["d_prime"] > 1.0  # channel 0 is the left ear; measured 2.1 here
     assert math.isclose(sum(share for _, _, share in r["ild_bands"]), 1.0)
     assert sum(count for *_, count in r["level_by_distance"]) == r["sounding"]
     rooms = r["by_room"]
@@ -21,15 +27,31 @@ def test_cue_statistics_put_the_louder_ear_on_the_side_the_oracle_turns_to(tmp_p
     assert plot_cues(r, tmp_path / "cues.png").stat().st_size > 10_000
 
 
-def test_imitation_reports_agreement_and_val_navigation():
+def test_imitation_fits_the_oracle_on_a_fixed_rollout_and_reports_val_figures():
+    run = _Imitation("chen", "unheard", "cpu", num_envs=2, split="train", episodes=1, seed=0)
+    rollout = run.rollout(32, mix=0.5)
+    assert rollout["masks"][0].eq(0).all() and rollout["learn"].all()  # chen STOPs itself: every step is learnt
+    optimizer = torch.optim.Adam(run.policy.parameters(), lr=1e-3)
+    before = imitation_loss(run.policy, rollout).item()
+    for _ in range(20):
+        optimizer.zero_grad()
+        imitation_loss(run.policy, rollout).backward()
+        optimizer.step()
+    assert imitation_loss(run.policy, rollout).item() < 0.8 * before
     r = run_imitation_bench(agent="chen", steps=64 * 2, num_envs=2, episodes=1, val_episodes=1)
-    assert r["steps"] == 128 and r["updates"] == 1 and r["val_episodes"] == 1
-    assert math.isfinite(r["final_loss"]) and 0.0 <= r["success"] <= 1.0
-    figures = r["agreement"]["sounding"]
-    assert figures["steps"] + r["agreement"]["silent"]["steps"] == 2 * 64 * 4
-    assert 0.0 <= figures["accuracy"] <= 1.0 and figures["majority"] >= 0.25
+    assert r["steps"] == 128 and r["updates"] == 1 and r["val_episodes"] == 1 and math.isfinite(r["final_loss"])
+    assert r["agreement"]["sounding"]["steps"] + r["agreement"]["silent"]["steps"] == 2 * 64 * 4
 
 
-def test_imitation_of_an_agent_that_does_not_train_is_a_one_line_error():
+def test_imitation_gives_a_perfect_stopping_agent_its_privileged_inputs_and_forced_stops():
+    r = run_imitation_bench(agent="objectgoal", steps=64, num_envs=1, episodes=1, val_episodes=1)
+    assert r["perfect_stopping"] and math.isfinite(r["final_loss"]) and r["final_loss"] < 10.0
+
+
+def test_bad_diagnostic_input_is_a_one_line_error():
     with pytest.raises(SavibenchError, match="does not train"):
         run_imitation_bench(agent="random", steps=64)
+    with pytest.raises(SavibenchError, match="mix in"):
+        run_imitation_bench(agent="chen", mix=2.0)
+    with pytest.raises(SavibenchError, match="at least 1 step"):
+        run_cue_bench(steps=0)

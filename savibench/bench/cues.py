@@ -25,6 +25,7 @@ import numpy as np
 
 from savibench.envs.runtime import TaskRuntime
 from savibench.envs.vector import BatchedAudioNavEnv
+from savibench.errors import SavibenchError
 from savibench.planning import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
 
 HIGH_BAND = slice(24, None)  # spectrogram rows from 3 kHz (each row pools four 31.25 Hz STFT bins)
@@ -40,6 +41,8 @@ def _decibels(spectrogram: np.ndarray) -> np.ndarray:
 def run_cue_bench(task: str = "unheard", split: str = "val", episodes: int = 100, steps: int = 3000,
                   num_envs: int = 16, seed: int = 0) -> dict:
     """Walk ``steps`` random movements in each of ``num_envs`` envs; the cue statistics described above."""
+    if steps < 1 or num_envs < 1:
+        raise SavibenchError(f"the cue benchmark needs at least 1 step and 1 env; got {steps} steps, {num_envs} envs.")
     runtime = TaskRuntime(task, split=split, episode_count=episodes)
     env = BatchedAudioNavEnv(num_envs, runtime=runtime, observation_keys=("spectrogram",))
     rng = np.random.default_rng(seed)
@@ -76,13 +79,13 @@ def run_cue_bench(task: str = "unheard", split: str = "val", episodes: int = 100
 
 
 def _ild_by_action(ild: np.ndarray, oracle: np.ndarray) -> tuple[dict, float]:
-    """(mean, sd, count) of the ILD per oracle movement, and the LEFT vs RIGHT d' (nan without both)."""
+    """(mean, sd, count) of the ILD per oracle movement, and the LEFT vs RIGHT d' (nan without two of each)."""
     by_action = {name: (float(ild[oracle == action].mean()), float(ild[oracle == action].std()),
                         int((oracle == action).sum()))
                  for name, action in (("forward", MOVE_FORWARD), ("left", TURN_LEFT), ("right", TURN_RIGHT))
                  if (oracle == action).any()}
     d_prime = float("nan")
-    if "left" in by_action and "right" in by_action:
+    if by_action.get("left", (0, 0, 0))[2] >= 2 and by_action.get("right", (0, 0, 0))[2] >= 2:
         (mean_l, sd_l, _), (mean_r, sd_r, _) = by_action["left"], by_action["right"]
         d_prime = (mean_l - mean_r) / max(np.sqrt((sd_l**2 + sd_r**2) / 2), 1e-9)
     return by_action, float(d_prime)

@@ -8,7 +8,8 @@ the policy's own sampled action, so that it also learns to recover from its own 
 rollout is fitted with cross-entropy over whole recurrent sequences. Afterwards it reports, on the
 val split, the policy's own navigation (Success, SPL, DTG, sampling its actions as an evaluated
 agent does) and its agreement with the oracle on sounding and on silent steps, overall and where
-the oracle turns (LEFT or RIGHT, the decision the sound's direction should settle).
+the oracle turns (LEFT or RIGHT, the decision the sound's direction should settle), measured on
+val trajectories that mix the oracle's and the policy's actions as training did.
 
 If the network cannot even copy the oracle from its observations, PPO at the same budget has
 little chance: look at the observations (``savibench bench cues``) before the optimiser.
@@ -25,7 +26,7 @@ from savibench.envs.runtime import TaskRuntime
 from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.errors import SavibenchError
 from savibench.evaluate import run_episodes
-from savibench.planning import TURN_LEFT
+from savibench.planning import STOP, TURN_LEFT
 from savibench.train.policy import policy_inputs
 from savibench.train.trainer import CPU_PPO
 
@@ -34,17 +35,27 @@ MAX_GRAD_NORM = 1.0
 
 
 class _Imitation:
-    """The envs, the policy and the rollout state of one imitation run."""
+    """The envs, the policy and the rollout state of one imitation run.
+
+    The policy is built for the observations the trainer would give it on ``task`` (the agent's
+    ``observation_keys_for``) and reads its declared privileged facts; an agent evaluated with
+    perfect stopping is stopped on goal view points, and those forced steps are left out of the loss
+    (``rollout``'s ``learn`` mask), as its policy has no STOP to learn.
+    """
 
     def __init__(self, agent: str, task: str, preset: str, num_envs: int, split: str, episodes: int | None,
                  seed: int):
         self.agent_class = get_plugin(agent).load()
         if not getattr(self.agent_class, "trains", False):
             raise SavibenchError(f"agent {agent!r} does not train; choose a learning agent, e.g. chen.")
-        self.keys = tuple(self.agent_class.observation_keys)
+        runtime = TaskRuntime(task, split=split, episode_count=episodes)
+        runtime.task.require_observations(self.agent_class.observation_keys, f"agent {agent!r}")
+        keys_for = getattr(self.agent_class, "observation_keys_for", None)
+        self.keys = tuple(keys_for(runtime.task.observations) if keys_for else self.agent_class.observation_keys)
+        self.privileged_keys = tuple(self.agent_class.privileged_keys)
+        self.perfect_stopping = bool(getattr(self.agent_class, "perfect_stopping", False))
         torch.manual_seed(seed)
         self.policy = self.agent_class.build_policy(preset, self.keys)
-        runtime = TaskRuntime(task, split=split, episode_count=episodes)
         self.env = BatchedAudioNavEnv(num_envs, runtime=runtime, observation_keys=self.keys)
         self.observations, self.infos = self.env.reset(seed=seed)
         self.hidden = self.policy.initial_state(num_envs)
@@ -52,30 +63,43 @@ class _Imitation:
         self.rng = np.random.default_rng(seed)
         self.sampler = torch.Generator().manual_seed(seed)
 
-    def rollout(self, steps: int, mix: float) -> tuple[dict, torch.Tensor, torch.Tensor, torch.Tensor, list]:
-        """``steps`` steps; the inputs (T, N, ...), starting state, masks (T, N), oracle labels (T, N) and,
-        per step, (policy's most likely action, oracle action, target sounding) arrays."""
+    def rollout(self, steps: int, mix: float) -> dict:
+        """``steps`` steps, as ``inputs`` (T, N, ...), ``start`` state (N, H), ``masks`` (T, N), oracle
+        ``labels`` (T, N), ``learn`` (T, N, False where perfect stopping forced the STOP) and
+        ``agreement``: per step, (policy's most likely action, oracle action, target sounding) arrays."""
         start = self.hidden.clone()
-        inputs: dict[str, list] = {key: [] for key in self.keys}
-        masks, labels, agreement = [], [], []
+        inputs: dict[str, list] = {key: [] for key in (*self.keys, *self.privileged_keys)}
+        masks, labels, learn, agreement = [], [], [], []
         for _ in range(steps):
-            current = policy_inputs(self.observations, {}, self.keys, ())
-            for key in self.keys:
-                inputs[key].append(current[key])
-            oracle = np.asarray(self.infos["privileged"]["oracle_action"])
+            facts = self.infos["privileged"]
+            current = policy_inputs(self.observations, facts, self.keys, self.privileged_keys)
+            for key, value in current.items():
+                inputs[key].append(value)
+            oracle = np.asarray(facts["oracle_action"])
+            forced = (np.asarray(facts["on_view_point"], dtype=bool) if self.perfect_stopping
+                      else np.zeros(len(oracle), dtype=bool))
             masks.append(self.masks)
             labels.append(torch.as_tensor(oracle))
+            learn.append(torch.as_tensor(~forced))
             with torch.no_grad():
                 logits, _, self.hidden = self.policy({k: v.unsqueeze(0) for k, v in current.items()}, self.hidden,
                                                      self.masks.unsqueeze(0))
             own = torch.multinomial(torch.softmax(logits[0], -1), 1, generator=self.sampler).squeeze(1).numpy()
-            agreement.append((logits[0].argmax(-1).numpy(), oracle,
-                              np.asarray(self.infos["privileged"]["sound_on"], dtype=bool)))
-            actions = np.where(self.rng.random(len(oracle)) < mix, own, oracle)
+            agreement.append((logits[0].argmax(-1).numpy()[~forced], oracle[~forced],
+                              np.asarray(facts["sound_on"], dtype=bool)[~forced]))
+            actions = np.where(forced, STOP, np.where(self.rng.random(len(oracle)) < mix, own, oracle))
             self.observations, _, terminated, truncated, self.infos = self.env.step(actions)
             self.masks = torch.as_tensor(~(terminated | truncated), dtype=torch.float32)
-        return ({key: torch.stack(value) for key, value in inputs.items()}, start, torch.stack(masks),
-                torch.stack(labels), agreement)
+        return {"inputs": {key: torch.stack(value) for key, value in inputs.items()}, "start": start,
+                "masks": torch.stack(masks), "labels": torch.stack(labels), "learn": torch.stack(learn),
+                "agreement": agreement}
+
+
+def imitation_loss(policy: nn.Module, rollout: dict) -> torch.Tensor:
+    """Cross-entropy of the policy's actions against the oracle's, over a rollout's learnable steps."""
+    logits, _, _ = policy(rollout["inputs"], rollout["start"], rollout["masks"])
+    learn = rollout["learn"].flatten()
+    return nn.functional.cross_entropy(logits.flatten(0, 1)[learn], rollout["labels"].flatten()[learn])
 
 
 def _agreement(records: list) -> dict:
@@ -94,17 +118,24 @@ def _agreement(records: list) -> dict:
 def run_imitation_bench(agent: str = "chen", task: str = "unheard", preset: str = "cpu", steps: int = 200_000,
                         num_envs: int = 16, mix: float = 0.5, ramp: int = 200, episodes: int | None = None,
                         val_episodes: int = 100, seed: int = 0) -> dict:
-    """Imitate the oracle for ``steps`` env steps; the val figures described in the module docstring."""
+    """Imitate the oracle for ``steps`` env steps; the val figures described in the module docstring.
+
+    ``mix`` is the share of the policy's own actions, reached after ``ramp`` updates (linearly from 0);
+    the val agreement is measured on trajectories with the same ``mix``.
+    """
+    if steps < 1 or num_envs < 1 or val_episodes < 1 or not 0.0 <= mix <= 1.0 or ramp < 1:
+        raise SavibenchError(f"imitation needs steps, envs, val episodes and ramp of at least 1 and mix in [0, 1]; "
+                             f"got steps {steps}, envs {num_envs}, val episodes {val_episodes}, ramp {ramp}, "
+                             f"mix {mix}.")
     run = _Imitation(agent, task, preset, num_envs, "train", episodes, seed)
     optimizer = torch.optim.Adam(run.policy.parameters(), lr=CPU_PPO.lr, eps=CPU_PPO.adam_eps)
     rollout_steps = CPU_PPO.rollout_steps
     updates = max(1, steps // (rollout_steps * num_envs))
     losses = []
     for update in range(1, updates + 1):
-        inputs, start, masks, labels, _ = run.rollout(rollout_steps, mix * min(1.0, update / ramp))
+        rollout = run.rollout(rollout_steps, mix * min(1.0, update / ramp))
         for _ in range(EPOCHS):
-            logits, _, _ = run.policy(inputs, start, masks)
-            loss = nn.functional.cross_entropy(logits.flatten(0, 1), labels.flatten())
+            loss = imitation_loss(run.policy, rollout)
             optimizer.zero_grad()
             loss.backward()
             nn.utils.clip_grad_norm_(run.policy.parameters(), MAX_GRAD_NORM)
@@ -114,12 +145,13 @@ def run_imitation_bench(agent: str = "chen", task: str = "unheard", preset: str 
     trained_steps = updates * rollout_steps * num_envs
     val = _Imitation(agent, task, preset, num_envs, "val", val_episodes, seed + 1)
     val.policy.load_state_dict(run.policy.state_dict())
-    agreement = _agreement(val.rollout(rollout_steps * 4, mix)[4])
+    agreement = _agreement(val.rollout(rollout_steps * 4, mix)["agreement"])
     val.env.close()
     records: list[dict] = []
     learner = run.agent_class.from_policy(run.policy, training_steps=trained_steps, observation_keys=run.keys)
     runtime = TaskRuntime(task, split="val", episode_count=val_episodes)
-    run_episodes(learner, runtime, runtime.episodes, seed, False, num_envs, records.append)
+    run_episodes(learner, runtime, runtime.episodes, seed, run.perfect_stopping, num_envs, records.append)
     return {"agent": agent, "task": task, "preset": preset, "steps": trained_steps, "updates": updates,
+            "mix": mix, "reached_mix": mix * min(1.0, updates / ramp), "perfect_stopping": run.perfect_stopping,
             "final_loss": float(np.mean(losses[-10:])), "agreement": agreement, "val_episodes": len(records),
             **{name: float(np.mean([r[name] for r in records])) for name in ("success", "spl", "dtg")}}

@@ -164,8 +164,11 @@ def imitation(agent: str = typer.Option("chen", "--agent", help="Learning agent 
               task: str = typer.Option("unheard", "--task", help="Task name or TOML path."),
               preset: str = typer.Option("cpu", "--preset", help="Training preset (network widths)."),
               steps: int = typer.Option(200_000, "--steps", help="Supervised env steps."),
-              episodes: int = typer.Option(None, "--episodes", help="Train-split episodes (default: the preset's)."),
-              val_episodes: int = typer.Option(100, "--val-episodes", help="Val episodes for the final figures.")
+              episodes: int = typer.Option(None, "--episodes", help="Train-split episodes (default: the task's "
+                                           "count for its scene preset)."),
+              val_episodes: int = typer.Option(100, "--val-episodes", help="Val episodes for the final figures."),
+              mix: float = typer.Option(0.5, "--mix", help="Share of steps that follow the policy's own action."),
+              ramp: int = typer.Option(200, "--ramp", help="Updates over which that share rises from 0 to --mix.")
               ) -> None:
     """The ceiling of an agent's network on its observations: DAgger imitation of the oracle, then val figures."""
     from savibench.bench.imitation import run_imitation_bench
@@ -173,13 +176,14 @@ def imitation(agent: str = typer.Option("chen", "--agent", help="Learning agent 
     _single_thread()
     with console.status(f"imitating the oracle with {agent} ({preset}) for {steps:,} steps on {task}"):
         r = run_imitation_bench(agent=agent, task=task, preset=preset, steps=steps, episodes=episodes,
-                                val_episodes=val_episodes)
+                                val_episodes=val_episodes, mix=mix, ramp=ramp)
     table = Table("figure", "value", title=f"{agent} ({preset}) imitating the oracle on {task}: {r['steps']:,} "
-                  f"steps, {r['updates']} updates, 1 core")
+                  f"steps, {r['updates']} updates, own actions {r['reached_mix']:.0%} at the end, 1 core")
     table.add_row("final cross-entropy", f"{r['final_loss']:.3f}")
     for name, figures in r["agreement"].items():
         if figures["steps"]:
-            table.add_row(f"agreement with the oracle, {name} steps ({figures['steps']:,})",
+            table.add_row(f"agreement with the oracle, {name} val steps ({figures['steps']:,}, own actions "
+                          f"{r['mix']:.0%})",
                           f"{figures['accuracy']:.1%} (majority action {figures['majority']:.1%})")
             if figures["turn_accuracy"] is not None:
                 table.add_row(f"  where the oracle turns, {name}", f"{figures['turn_accuracy']:.1%}")
