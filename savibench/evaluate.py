@@ -4,7 +4,9 @@ Episodes of the task run in a batch of env slots; each new episode is announced 
 a seed derived from (evaluation seed, episode id), so results do not depend on batching, sharding
 or resuming. The evaluator computes only the observations the agent declares. *Perfect stopping*
 (STOP issued for the agent on a goal view point, as the paper's Random and ObjectGoal rows use) is
-an evaluator option recorded in the results, never hidden inside an agent. A run writes its partial
+an evaluator option recorded in the results, never hidden inside an agent. So is an *ablation*:
+observations the agent reads replaced by zeros (``ablated``; for the spectrogram that is silence),
+to ask whether an agent uses them; such results say so and cannot go on a leaderboard. A run writes its partial
 results atomically as it goes and resumes from them without repeating or losing episodes.
 """
 
@@ -48,6 +50,7 @@ class EvalConfig:
     perfect_stopping: bool = False
     num_envs: int = 16
     sound_bank: str | None = None
+    ablated: tuple[str, ...] = ()  # observations replaced by zeros (an ablation)
 
 
 def episode_seed(seed: int, episode_id: str) -> int:
@@ -79,6 +82,7 @@ def _header(config: EvalConfig, runtime: TaskRuntime, agent, plugin, episodes) -
         "simulator": {"generator_version": GENERATOR_VERSION, "acoustics_version": _acoustics_version(),
                       "ray_backend": ray_backend()},
         "seed": config.seed, "perfect_stopping": config.perfect_stopping,
+        **({"ablated_observations": sorted(config.ablated)} if config.ablated else {}),
         "privileged_keys": sorted(set(agent.privileged_keys) | ({"on_view_point"} if config.perfect_stopping
                                                                  else set())),
         "budget": getattr(agent, "budget", None) or {"training_steps": getattr(agent, "training_steps", None)},
@@ -100,16 +104,21 @@ def _resume(out: Path | None, header: dict) -> dict[str, dict]:
     old = load_results(out)
     old["agent"] = {"checkpoint_shipped": False, **old["agent"]}  # files written before the field existed
     same = all(old.get(k) == header.get(k) for k in ("agent", "task", "split", "seed", "perfect_stopping",
-                                                       "dataset"))
+                                                       "dataset", "ablated_observations"))
     if not same:
         raise SavibenchError(f"{out} holds results of a different evaluation; choose another --out or delete it.")
     return {r["episode_id"]: r for r in old["episodes"]}
 
 
 def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect_stopping: bool, num_envs: int,
-                 on_record: Callable[[dict], None]) -> None:
-    """Play ``episodes`` with ``agent`` in batches of ``num_envs`` slots; ``on_record`` gets each record."""
+                 on_record: Callable[[dict], None], ablated: tuple[str, ...] = ()) -> None:
+    """Play ``episodes`` with ``agent`` in batches of ``num_envs`` slots; ``on_record`` gets each record.
+    The ``ablated`` observations reach the agent as zeros."""
     runtime.task.require_observations(agent.observation_keys, f"agent {agent.name!r}")
+    unread = sorted(set(ablated) - set(agent.observation_keys))
+    if unread:
+        raise SavibenchError(f"cannot ablate {unread[0]!r}: agent {agent.name!r} does not read it (it reads "
+                             f"{', '.join(agent.observation_keys) or 'no observations'}).")
     batch = make_batch(runtime, num_envs, tuple(agent.observation_keys))
     pending = list(episodes)[::-1]
     active: list[int] = []
@@ -121,6 +130,7 @@ def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect
             agent.begin_episode(slot, episode_seed(seed, episode.episode_id))
             active.append(slot)
         observations = batch.observations(active)
+        observations.update({key: np.zeros_like(observations[key]) for key in ablated})
         infos = [batch.info(i)["privileged"] for i in active]
         privileged = [{k: info[k] for k in agent.privileged_keys} for info in infos]
         actions = np.asarray(agent.act(active, observations, privileged), dtype=np.int64).reshape(-1)
@@ -183,7 +193,8 @@ def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[
     for record in list(records.values()):
         if on_progress:
             on_progress(record)
-    run_episodes(agent, runtime, todo, config.seed, config.perfect_stopping, config.num_envs, on_record)
+    run_episodes(agent, runtime, todo, config.seed, config.perfect_stopping, config.num_envs, on_record,
+                 tuple(config.ablated))
     results = write(complete=True)
     if world_size > 1:
         results = _merge_ranks(results, order, config, out, started, rank)

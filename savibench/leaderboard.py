@@ -301,6 +301,9 @@ def submit(results_path: Path, root: Path = DEFAULT_ROOT, verify: bool = True,
     if not results["complete"]:
         raise SavibenchError(f"{results_path} is incomplete ({len(results['episodes'])} episodes so far); finish "
                              "the evaluation first (re-running it with the same --out resumes it).")
+    if results.get("ablated_observations"):
+        raise SavibenchError(f"{results_path} is an ablation (zeroed {', '.join(results['ablated_observations'])}), "
+                             "not the task; compare it with `savibench leaderboard compare` instead of submitting it.")
     task, agent = _safe_name("task", results["task"]), _safe_name("agent", results["agent"]["name"])
     mismatches = replay(results, runtime)
     if mismatches:

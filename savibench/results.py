@@ -11,6 +11,8 @@ A results file says what produced every number in it::
       "dataset": {"episodes_hash", "num_task_episodes", "sound_bank", "sound_bank_hash"},
       "simulator": {"generator_version", "acoustics_version", "ray_backend"},
       "seed": 0, "perfect_stopping": false, "privileged_keys": [],
+      "ablated_observations": [],           optional; observations zeroed for an ablation (never on a
+                                            leaderboard)
       "budget": {"training_steps": null},   learned agents add training_task, _preset, _seed,
                                             _wall_seconds, _workers
       "hardware": {"machine", "processor", "cpus", "python"},

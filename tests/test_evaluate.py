@@ -149,6 +149,43 @@ def test_external_and_broken_plugins(installed_plugins, tmp_path):
     assert "failed to load agent broken-import from broken-import" in listing.stdout
 
 
+class _Listener:
+    """An agent that walks forward and keeps every spectrogram it is given."""
+
+    name, version = "listener", "0"
+    observation_keys, privileged_keys = ("spectrogram",), ()
+
+    def __init__(self):
+        self.heard = []
+
+    def begin_episode(self, env_index, seed):
+        pass
+
+    def act(self, env_indices, observations, privileged):
+        self.heard.append(observations["spectrogram"].copy())
+        return [1] * len(env_indices)
+
+
+def test_an_ablated_observation_reaches_the_agent_as_zeros_and_stays_off_leaderboards(tmp_path):
+    from savibench.envs.runtime import TaskRuntime
+    from savibench.leaderboard import submit
+
+    runtime = TaskRuntime("unheard", episode_count=EPISODES)
+    for ablated, silent in (((), False), (("spectrogram",), True)):
+        agent = _Listener()
+        evaluate_module.run_episodes(agent, runtime, runtime.episodes[:1], 0, False, 1, lambda r: None, ablated)
+        assert all(not heard.any() for heard in agent.heard) == silent
+    with pytest.raises(SavibenchError, match="cannot ablate 'spectrogram': agent 'random' does not read it"):
+        evaluate(EvalConfig(task="unheard", agent="random", num_episodes=1, ablated=("spectrogram",)))
+    config = EvalConfig(task="unheard", agent="chen", num_episodes=2, ablated=("spectrogram",))
+    results = evaluate(config, tmp_path / "deaf.json")
+    assert results["ablated_observations"] == ["spectrogram"]
+    with pytest.raises(SavibenchError, match="holds results of a different evaluation"):
+        evaluate(EvalConfig(task="unheard", agent="chen", num_episodes=2), tmp_path / "deaf.json")
+    with pytest.raises(SavibenchError, match="is an ablation"):
+        submit(tmp_path / "deaf.json", root=tmp_path / "boards", verify=False)
+
+
 def test_bad_input(tmp_path):
     with pytest.raises(SavibenchError, match="Did you mean 'random'"):
         load_agent("randon")

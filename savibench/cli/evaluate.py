@@ -21,6 +21,8 @@ def results_table(results: dict) -> Table:
     flags = []
     if results["perfect_stopping"]:
         flags.append("perfect stopping")
+    if results.get("ablated_observations"):
+        flags.append("ablated: " + ", ".join(results["ablated_observations"]))
     if results["privileged_keys"]:
         flags.append("privileged: " + ", ".join(results["privileged_keys"]))
     title = (f"{results['agent']['name']} {results['agent']['version']} on {results['task']} "
@@ -56,6 +58,8 @@ def eval_command(
     sound_bank: str = typer.Option(None, "--sound-bank", help="Your own sound bank (SoundSpaces layout)."),
     distributed: bool = typer.Option(False, "--distributed", help="Shard episodes over torch.distributed ranks "
                                      "(launch with torchrun; gloo)."),
+    ablate: list[str] = typer.Option(None, "--ablate", help="Give the agent this observation as zeros (silence for "
+                                     "the spectrogram) to see whether it uses it; repeatable. Not for leaderboards."),
 ) -> None:
     """Evaluate an agent on a task: progress, a metrics table with 95% intervals and a results file."""
     from savibench.evaluate import EvalConfig, evaluate
@@ -67,8 +71,10 @@ def eval_command(
         dist.init_process_group("gloo")
         rank, world = dist.get_rank(), dist.get_world_size()
     config = EvalConfig(task=task, agent=agent, checkpoint=checkpoint, num_episodes=episodes, seed=seed,
-                        perfect_stopping=perfect_stopping, num_envs=envs, sound_bank=sound_bank)
-    out = out or Path(f"results-{agent}-{Path(task).stem}.json")
+                        perfect_stopping=perfect_stopping, num_envs=envs, sound_bank=sound_bank,
+                        ablated=tuple(ablate or ()))
+    ablation = "".join(f"-ablated-{key}" for key in sorted(ablate or ()))
+    out = out or Path(f"results-{agent}-{Path(task).stem}{ablation}.json")
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]}"),
                TextColumn("success {task.fields[success]}"), TimeElapsedColumn(), TimeRemainingColumn())
     with Progress(*columns, console=console, disable=rank != 0 or bool(os.environ.get("SAVIBENCH_NO_PROGRESS"))) as bar:
