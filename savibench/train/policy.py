@@ -21,9 +21,9 @@ STOP_ACTION = 0
 # (logit -2.5 against three zeros): its episodes then last ~37 steps rather than the ~4 of a
 # uniform policy. Measured on chen / unheard / cpu: with a zero STOP logit, random continuation
 # has a negative value (walks drift away from the goal and pay -0.01 a step), STOP's advantage is
-# positive everywhere, and the policy settled on episodes of ~2 steps before it could learn to
-# follow the sound; from -2.5 it still first drifts towards STOP, then learns to walk towards the
-# sound (savibench's choice; the official code starts from zero).
+# positive everywhere, and the policy settled on episodes of ~2 steps before it could learn
+# anything else; from -2.5 it first drifts towards STOP, then its episodes lengthen and its
+# reward turns positive (savibench's choice; the official code starts from zero).
 INITIAL_STOP_LOGIT = -2.5
 NO_STOP_LOGIT = -1e4  # the STOP logit of a policy that cannot STOP: probability exp(-1e4) = 0
 
