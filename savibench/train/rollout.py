@@ -83,11 +83,17 @@ class RolloutStorage:
         steps = self.steps
         for group in np.array_split(rng.permutation(self.num_envs), num_minibatches):
             envs = torch.as_tensor(group, device=self.values.device)
+
+            def pick(value: torch.Tensor, envs: torch.Tensor = envs) -> torch.Tensor:
+                # index_select, not value[:steps, envs]: advanced indexing of the uint8 RGB frames is
+                # ~12x slower on CPU (13.6 vs 1.1 ms for 64 steps x 8 envs) for the same copy.
+                return value[:steps].index_select(1, envs)
+
             yield Minibatch(
-                inputs={key: value[:steps, envs] for key, value in self.inputs.items()},
-                hidden=self.initial_hidden[envs], masks=self.masks[:steps, envs], actions=self.actions[:steps, envs],
-                old_log_probs=self.log_probs[:steps, envs], old_values=self.values[:steps, envs],
-                returns=self.returns[:steps, envs], advantages=self.advantages[:steps, envs])
+                inputs={key: pick(value) for key, value in self.inputs.items()},
+                hidden=self.initial_hidden.index_select(0, envs), masks=pick(self.masks), actions=pick(self.actions),
+                old_log_probs=pick(self.log_probs), old_values=pick(self.values), returns=pick(self.returns),
+                advantages=pick(self.advantages))
 
     def next_rollout(self, hidden: torch.Tensor) -> None:
         """Start the next rollout from the last stored inputs; ``hidden`` (N, H) is the GRU state before them."""
