@@ -21,14 +21,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from savibench.agents import get_plugin
 from savibench.envs.runtime import TaskRuntime
 from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.errors import SavibenchError
 from savibench.evaluate import run_episodes
 from savibench.planning import STOP, TURN_LEFT
+from savibench.tasks import load_task
 from savibench.train.policy import policy_inputs
-from savibench.train.trainer import CPU_PPO
+from savibench.train.trainer import CPU_PPO, trainable_agent
 
 EPOCHS = 2  # passes over each rollout
 MAX_GRAD_NORM = 1.0
@@ -45,13 +45,9 @@ class _Imitation:
 
     def __init__(self, agent: str, task: str, preset: str, num_envs: int, split: str, episodes: int | None,
                  seed: int):
-        self.agent_class = get_plugin(agent).load()
-        if not getattr(self.agent_class, "trains", False):
-            raise SavibenchError(f"agent {agent!r} does not train; choose a learning agent, e.g. chen.")
-        runtime = TaskRuntime(task, split=split, episode_count=episodes)
-        runtime.task.require_observations(self.agent_class.observation_keys, f"agent {agent!r}")
-        keys_for = getattr(self.agent_class, "observation_keys_for", None)
-        self.keys = tuple(keys_for(runtime.task.observations) if keys_for else self.agent_class.observation_keys)
+        spec = load_task(task)
+        self.agent_class, self.keys = trainable_agent(agent, spec)  # before the runtime builds any episodes
+        runtime = TaskRuntime(spec, split=split, episode_count=episodes)
         self.privileged_keys = tuple(self.agent_class.privileged_keys)
         self.perfect_stopping = bool(getattr(self.agent_class, "perfect_stopping", False))
         torch.manual_seed(seed)
@@ -149,7 +145,7 @@ def run_imitation_bench(agent: str = "chen", task: str = "unheard", preset: str 
     val.env.close()
     records: list[dict] = []
     learner = run.agent_class.from_policy(run.policy, training_steps=trained_steps, observation_keys=run.keys)
-    runtime = TaskRuntime(task, split="val", episode_count=val_episodes)
+    runtime = val.env.runtime  # its scenes are loaded already
     run_episodes(learner, runtime, runtime.episodes, seed, run.perfect_stopping, num_envs, records.append)
     return {"agent": agent, "task": task, "preset": preset, "steps": trained_steps, "updates": updates,
             "mix": mix, "reached_mix": mix * min(1.0, updates / ramp), "perfect_stopping": run.perfect_stopping,

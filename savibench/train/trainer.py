@@ -36,7 +36,7 @@ from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.errors import SavibenchError, unknown
 from savibench.evaluate import run_episodes
 from savibench.sim.cache import atomic_write_bytes
-from savibench.tasks import load_task
+from savibench.tasks import Task, load_task
 from savibench.train import BEST_NAME, CHECKPOINT_NAME, METRICS_FILE, RUN_FILE
 from savibench.train import checkpoint as checkpoints
 from savibench.train.distributed import Workers
@@ -114,6 +114,19 @@ class TrainConfig:
         return cls(**{**data, "ppo": PPOConfig(**data["ppo"]) if data.get("ppo") else None})
 
 
+def trainable_agent(name: str, task: Task) -> tuple[type, tuple[str, ...]]:
+    """The class of learning agent ``name`` and the observation keys its policy reads on ``task`` (its
+    ``observation_keys_for`` the task's, else its declared ones); one-line errors for an agent that does
+    not train or needs an observation the task does not give."""
+    agent_class = get_plugin(name).load()
+    if not getattr(agent_class, "trains", False):
+        raise SavibenchError(f"agent {name!r} does not train (its class has trains = False); "
+                             "choose a learning agent, e.g. chen or objectgoal.")
+    task.require_observations(agent_class.observation_keys, f"agent {name!r}")
+    keys_for = getattr(agent_class, "observation_keys_for", None)
+    return agent_class, tuple(keys_for(task.observations) if keys_for else agent_class.observation_keys)
+
+
 def _derived_seed(*parts: int) -> int:
     return int(np.random.SeedSequence(list(parts)).generate_state(1)[0])
 
@@ -129,16 +142,9 @@ class Trainer:
                  workers: Workers | None = None):
         self.workers = workers or Workers()
         self.run_dir = Path(run_dir)
-        plugin = get_plugin(config.agent)
-        self.agent_class = plugin.load()
-        if not getattr(self.agent_class, "trains", False):
-            raise SavibenchError(f"agent {config.agent!r} does not train (its class has trains = False); "
-                                 "choose a learning agent, e.g. chen or objectgoal.")
         task = load_task(config.task)
-        task.require_observations(self.agent_class.observation_keys, f"agent {config.agent!r}")
+        self.agent_class, self.observation_keys = trainable_agent(config.agent, task)
         self.task_name = task.name
-        keys_for = getattr(self.agent_class, "observation_keys_for", None)
-        self.observation_keys = tuple(keys_for(task.observations) if keys_for else self.agent_class.observation_keys)
         saved_config, saved = self.workers.from_main(lambda: self._prepare_run_dir(config, resume))
         if saved is not None:  # a resumed policy reads what it was built for (checkpoints before keys: the agent's)
             self.observation_keys = tuple(saved.get("observation_keys") or self.agent_class.observation_keys)
