@@ -17,6 +17,17 @@ from savibench.sim.semantics import ROOM_TYPES  # noqa: E402
 _ROOM_CMAP = plt.get_cmap("Pastel1", len(ROOM_TYPES))
 
 
+def save_figure(fig, out: Path, dpi: float | None = None) -> Path:
+    """Lay ``fig`` out, write it to ``out`` (parent folders made; ``dpi`` None keeps the figure's) and
+    close it; the path."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return out
+
+
 def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True) -> None:
     """Draw rooms (coloured by type), doorways, navigation nodes/edges and objects onto ``ax``."""
     for room in scene.rooms:
@@ -62,10 +73,7 @@ def save_scene_map(scene: Scene, path: Path) -> Path:
     draw_scene_map(scene, ax)
     ax.set_title(f"{scene.scene_id}: {len(scene.rooms)} rooms, {len(scene.objects)} objects, "
                  f"{scene.num_nodes} nodes")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def save_view_strip(scene: Scene, node: int, path: Path) -> Path:
@@ -82,7 +90,4 @@ def save_view_strip(scene: Scene, node: int, path: Path) -> Path:
             ax.set_yticks([])
     x, y, _ = scene.node_positions[node]
     fig.suptitle(f"{scene.scene_id} node {node} at ({x:.1f}, {y:.1f}): RGB (top), depth 0-10 m (bottom)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

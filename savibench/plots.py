@@ -21,7 +21,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 
 from savibench.envs.runtime import TaskRuntime  # noqa: E402
 from savibench.errors import SavibenchError  # noqa: E402
-from savibench.figures import draw_scene_map  # noqa: E402
+from savibench.figures import draw_scene_map, save_figure  # noqa: E402
 from savibench.leaderboard import replay_path, results_runtime  # noqa: E402
 from savibench.results import load_results  # noqa: E402
 from savibench.sim.types import HEADING_VECTORS  # noqa: E402
@@ -69,16 +69,7 @@ def plot_silence(results_files: list[Path], out: Path) -> Path:
                  "y = % of all episodes that succeeded with silence ratio ≤ x", fontsize=9)
     ax.legend(fontsize=7, loc="lower right")
     ax.grid(alpha=0.3)
-    return _save(fig, out)
-
-
-def _save(fig, out: Path) -> Path:
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)
 
 
 def _record(results: dict, episode_id: str, source: Path) -> dict:
@@ -127,7 +118,7 @@ def plot_trajectory(results_file: Path, episode_id: str, out: Path, runtime: Tas
     ax.set_title(f"{results['agent']['name']} on {results['task']}, episode {episode_id}: {outcome}\n"
                  f"SPL {record['spl']:.2f}, DTG {record['dtg']:.1f} m, sound {episode.duration} s, "
                  f"n* {episode.num_action}", fontsize=9)
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def _draw_start(ax, start: np.ndarray, heading: int) -> None:

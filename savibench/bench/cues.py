@@ -33,9 +33,9 @@ DISTANCE_BANDS = ((0.0, 5.0), (5.0, 10.0), (10.0, 20.0), (20.0, np.inf))  # m of
 ILD_BANDS = ((-np.inf, -6.0), (-6.0, -2.0), (-2.0, 2.0), (2.0, 6.0), (6.0, np.inf))  # dB
 
 
-def _decibels(spectrogram: np.ndarray) -> np.ndarray:
-    """Mean magnitude per (sample, ear) in dB of observed log1p spectrograms (B, 65, 26, 2) -> (B, 2)."""
-    return 20.0 * np.log10(np.expm1(spectrogram.astype(np.float64)).mean(axis=(1, 2)) + 1e-9)
+def _decibels(magnitude: np.ndarray) -> np.ndarray:
+    """Mean magnitude per (sample, ear) in dB: (B, rows, 26, 2) -> (B, 2)."""
+    return 20.0 * np.log10(magnitude.mean(axis=(1, 2)) + 1e-9)
 
 
 def run_cue_bench(task: str = "unheard", split: str = "val", episodes: int = 100, steps: int = 3000,
@@ -53,9 +53,10 @@ def run_cue_bench(task: str = "unheard", split: str = "val", episodes: int = 100
         sounding = np.asarray(facts["sound_on"], dtype=bool)
         in_goal_room = [s.scene.node_room[s.node] == s.episode.goal_room for s in env.batch.states]
         same_room.append(np.array(in_goal_room)[sounding])
-        high = _decibels(observations["spectrogram"][:, HIGH_BAND])[sounding]
+        magnitude = np.expm1(observations["spectrogram"][sounding].astype(np.float64))  # undo the log1p
+        high = _decibels(magnitude[:, HIGH_BAND])
         ild.append(high[:, 0] - high[:, 1])
-        level.append(_decibels(observations["spectrogram"])[sounding].mean(axis=1))
+        level.append(_decibels(magnitude).mean(axis=1))
         oracle.append(np.asarray(facts["oracle_action"])[sounding])
         distance.append(np.asarray(facts["geodesic_distance"], dtype=float)[sounding])
         observations, _, _, _, infos = env.step(rng.integers(MOVE_FORWARD, TURN_RIGHT + 1, num_envs))
@@ -99,6 +100,8 @@ def plot_cues(result: dict, out) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from savibench.figures import save_figure
+
     samples = result["samples"]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
     bins = np.linspace(-10, 10, 61)
@@ -119,9 +122,4 @@ def plot_cues(result: dict, out) -> Path:
                 xlabel="geodesic distance to the goal (m)", ylabel="mean level (dB)")
     fig.suptitle(f"what a sounding spectrogram says: {result['task']} / {result['split']}, "
                  f"{result['sounding']:,} sounding steps of random movements", fontsize=10)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, dpi=110)

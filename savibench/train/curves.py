@@ -19,6 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from savibench.errors import SavibenchError  # noqa: E402
+from savibench.figures import save_figure  # noqa: E402
 from savibench.train import METRICS_FILE  # noqa: E402
 
 
@@ -88,11 +89,7 @@ def plot_training(run_dir: str | Path, out: str | Path | None = None) -> Path:
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
     fig.suptitle(f"training run {Path(run_dir).resolve().name}")
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)
 
 
 def plot_runs(run_dirs: list[str | Path], out: str | Path, labels: list[str] | None = None) -> Path:
@@ -118,9 +115,4 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path, labels: list[str] | N
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)
