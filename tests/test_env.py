@@ -11,7 +11,9 @@ import savibench.envs  # noqa: F401  (registers the env)
 from savibench.envs import ENV_ID
 from savibench.envs.audionav import SemanticAudioNavEnv, make_batch
 from savibench.envs.core import STOP
+from savibench.envs.pipeline import EnvGroups, group_slices
 from savibench.envs.runtime import TaskRuntime
+from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.episodes import fewest_actions
 from savibench.errors import SavibenchError
 from savibench.planning import fewest_actions_action
@@ -202,3 +204,36 @@ def test_stop_on_another_instance_fails(unheard_runtime):
     batch.states[0].node = node  # teleport onto the other instance's view point
     _, terminated, _, infos = batch.step(np.array([STOP]))
     assert terminated[0] and infos[0]["metrics"]["success"] == 0.0
+
+
+def test_env_groups_in_a_worker_match_the_envs_stepped_here_and_report_errors_in_one_line(unheard_runtime):
+    def make_groups():
+        return [BatchedAudioNavEnv(size, runtime=unheard_runtime) for size in (1, 2)]
+
+    groups, local = EnvGroups(make_groups), make_groups()
+    assert groups.num_groups == 2 and group_slices(3, 2) == [slice(0, 2), slice(2, 3)]
+    assert group_slices(1, 2) == [slice(0, 1)]
+    for g in range(2):
+        remote, here = groups.reset(g, seed=g), local[g].reset(seed=g)
+        np.testing.assert_array_equal(remote[0]["spectrogram"], here[0]["spectrogram"])
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        actions = [rng.integers(1, 4, size=n) for n in (1, 2)]
+        for g in range(2):
+            groups.step_async(g, actions[g])
+        for g in range(2):
+            remote, here = groups.step_wait(g), local[g].step(actions[g])
+            np.testing.assert_array_equal(remote[0]["spectrogram"], here[0]["spectrogram"])
+            np.testing.assert_array_equal(remote[1], here[1])
+    with pytest.raises(SavibenchError, match="out of order"):
+        groups.step_async(0, np.array([1]))
+        groups.step_wait(1)
+    groups.step_wait(0)
+    groups.step_async(1, np.array([7, 1]))
+    with pytest.raises(SavibenchError, match="actions must be 2 integers in 0..3"):
+        groups.step_wait(1)
+    groups._process.kill()
+    groups._process.join()
+    with pytest.raises(SavibenchError, match="env worker process died"):
+        groups.reset(0, seed=0)
+    groups.close()

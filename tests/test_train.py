@@ -19,6 +19,8 @@ import pytest
 import torch
 import torch.distributed as dist
 
+from savibench.envs.runtime import TaskRuntime
+from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.errors import SavibenchError
 from savibench.evaluate import EvalConfig, evaluate
 from savibench.train.checkpoint import load_checkpoint, save_checkpoint
@@ -87,6 +89,35 @@ def test_training_runs_and_an_update_reduces_the_loss_on_a_fixed_batch(trained_r
     assert ((values - batch.returns) ** 2).mean() < ((batch.old_values - batch.returns) ** 2).mean()
     assert plot_training(run_dir).stat().st_size > 10_000
     assert plot_runs([run_dir, run_dir], run_dir / "both.png").stat().st_size > 10_000
+
+
+def test_the_pipelined_rollout_stores_what_each_env_and_the_policy_gave(trained_run):
+    """The two env groups step in a worker while the policy acts on the other group; the storage must still
+    hold, for every env, the observation each stored action led to and the policy's own log-probability."""
+    trainer, _ = trained_run
+    trainer.start_envs()
+    assert len(trainer.groups) == 2
+    seeds = [trainer.env_seed(g) for g in range(2)]
+    trainer.collect_rollout()
+    trainer.env.close()
+    storage, steps = trainer.storage, trainer.storage.steps
+    assert steps == 16
+    inputs = {key: value[:steps] for key, value in storage.inputs.items()}
+    with torch.no_grad():
+        logits, values, _ = trainer.policy(inputs, storage.initial_hidden, storage.masks[:steps])
+    log_probs = torch.log_softmax(logits, -1).gather(-1, storage.actions[:steps].unsqueeze(-1)).squeeze(-1)
+    torch.testing.assert_close(log_probs, storage.log_probs[:steps], rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(values, storage.values[:steps], rtol=1e-4, atol=1e-5)
+    runtime = TaskRuntime("unheard", split="train", episode_count=1)
+    for group, envs in enumerate(trainer.groups):
+        env = BatchedAudioNavEnv(envs.stop - envs.start, runtime=runtime, observation_keys=trainer.observation_keys)
+        observations, _ = env.reset(seed=seeds[group])
+        for t in range(steps + 1):
+            for key in trainer.observation_keys:
+                np.testing.assert_array_equal(observations[key], storage.inputs[key][t, envs].numpy(),
+                                              err_msg=f"{key} of group {group} at step {t}")
+            if t < steps:
+                observations, *_ = env.step(storage.actions[t, envs].numpy())
 
 
 def test_checkpoint_round_trips_with_weights_only_and_loads_into_the_agent(trained_run):
@@ -297,7 +328,9 @@ def test_training_benchmark_reports_its_figures():
 
     r = run_train_bench(agent="objectgoal", num_envs=2, episodes=1, updates=1, warmup=0, threads=1)
     assert r["steps_per_second"] > 0 and r["rollout_steps"] == 64 and r["flops_per_step"] > 1e6
-    assert abs(sum(r["shares"].values()) - 1.0) < 0.2 and r["top"]
+    shares = r["shares"]  # of the learner's time; the env worker's busy time overlaps the policy's
+    assert abs(shares["env"] + shares["act"] + shares["update"] - 1.0) < 0.2 and r["top"]
+    assert 0.0 < shares["env_busy"] < 1.0
 
 
 def test_chen_reads_the_target_category_where_the_task_gives_it(trained_run, tmp_path):

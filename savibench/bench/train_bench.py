@@ -2,7 +2,8 @@
 
 It runs real training updates on the task's train split in a scratch run directory, after warm-up
 updates that load scenes and fill the acoustic caches, and reports: env steps per second over whole
-updates, the share of time in the env, in the policy during the rollout and in the PPO update; peak
+updates; the share of time the learner waits for the env worker, spends in the policy during the
+rollout and in the PPO update, and how busy the env worker is (it overlaps with the policy); peak
 memory; the FLOPs the policy spends per env step (rollout forward plus the update's forward and
 backward passes, counted with ``torch.utils.flop_counter.FlopCounterMode``), and what that amounts
 to in GFLOP/s against a measured matmul peak on the same threads.
@@ -65,15 +66,21 @@ def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int = 16
         profile.disable()
         trainer.env.close()
     steps_per_second = steps / elapsed
-    shares = {name: sum(r[f"{name}_seconds"] for r in records) / elapsed for name in ("env", "act", "update")}
+    shares = {name: sum(r[f"{name}_seconds"] for r in records) / elapsed
+              for name in ("env", "act", "update", "env_busy")}
     peak = matmul_peak_gflops(threads)
     achieved = flops_per_step * steps_per_second / 1e9
     return {"agent": agent, "preset": preset, "num_envs": num_envs, "episodes": episodes, "threads": threads,
             "rollout_steps": trainer.config.ppo.rollout_steps, "steps_per_second": steps_per_second,
-            "shares": shares, "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "shares": shares, "peak_memory_mb": _peak_memory_mb(),
             "flops_per_step": flops_per_step, "achieved_gflops": achieved, "matmul_peak_gflops": peak,
             "policy_gflops": achieved / max(shares["act"] + shares["update"], 1e-9),
             "parameters": sum(p.numel() for p in trainer.policy.parameters()), "top": _top(profile)}
+
+
+def _peak_memory_mb() -> float:
+    """Peak resident memory of this process plus that of its largest child (the env worker), in MB."""
+    return sum(resource.getrusage(who).ru_maxrss for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)) / 1024
 
 
 def _top(profile: cProfile.Profile, count: int = 8) -> list[tuple[str, float]]:

@@ -111,17 +111,18 @@ def train(agent: str = typer.Option("chen", "--agent", help="Learning agent plug
     table = Table("figure", "value", title=f"{agent} training, {preset} preset, {envs} envs x {r['rollout_steps']} "
                   f"steps per update, {episodes} train episodes, {threads} threads")
     table.add_row("end-to-end steps/s", f"{r['steps_per_second']:,.0f}")
-    for name, label in (("env", "env stepping"), ("act", "policy in rollout"), ("update", "PPO update")):
-        table.add_row(f"time in {label}", f"{r['shares'][name]:.0%}")
+    for name, label in (("env", "waiting for the env worker"), ("act", "policy in rollout"), ("update", "PPO update")):
+        table.add_row(f"time {label}", f"{r['shares'][name]:.0%}")
     shares = r["shares"]
-    table.add_row("steps/s of the env alone", f"{r['steps_per_second'] / max(shares['env'], 1e-9):,.0f}")
+    table.add_row("env worker busy (overlaps the policy)", f"{shares['env_busy']:.0%}")
+    table.add_row("steps/s of the env alone", f"{r['steps_per_second'] / max(shares['env_busy'], 1e-9):,.0f}")
     table.add_row("steps/s of the learner alone (rollout policy + update)",
                   f"{r['steps_per_second'] / max(shares['act'] + shares['update'], 1e-9):,.0f}")
     table.add_row("policy parameters", f"{r['parameters']:,}")
     table.add_row("policy MFLOP per env step", f"{r['flops_per_step'] / 1e6:.1f}")
     table.add_row("achieved GFLOP/s (whole loop / in policy)", f"{r['achieved_gflops']:.2f} / {r['policy_gflops']:.2f}")
     table.add_row("matmul peak GFLOP/s", f"{r['matmul_peak_gflops']:.1f}")
-    table.add_row("peak memory (MB)", f"{r['peak_memory_mb']:,.0f}")
+    table.add_row("peak memory, learner + env worker (MB)", f"{r['peak_memory_mb']:,.0f}")
     console.print(table)
     console.print("where one update's time goes: " + ", ".join(f"{name} {share:.0%}" for name, share in r["top"]))
 

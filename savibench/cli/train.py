@@ -55,7 +55,8 @@ class TrainingView:
         table = Table(title=self.title, show_header=False)
         for row in rows:
             table.add_row(*row)
-        split = f"env {r['env_seconds']:.1f} s, policy {r['act_seconds']:.1f} s, update {r['update_seconds']:.1f} s"
+        split = (f"waiting for env {r['env_seconds']:.1f} s, policy {r['act_seconds']:.1f} s, "
+                 f"update {r['update_seconds']:.1f} s")
         return Group(table, Text(f"last update: {split}; about {remaining / 3600:.1f} h to go at this rate"))
 
 

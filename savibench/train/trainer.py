@@ -31,6 +31,7 @@ import torch
 
 from savibench.agents import get_plugin
 from savibench.envs.core import STOP
+from savibench.envs.pipeline import EnvGroups, group_slices
 from savibench.envs.runtime import TaskRuntime
 from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.errors import SavibenchError, unknown
@@ -45,6 +46,7 @@ from savibench.train.ppo import PPO, PPOConfig
 from savibench.train.rollout import RolloutStorage
 
 EPISODE_METRICS = ("success", "spl", "sna", "dtg", "sws")
+ENV_GROUPS = 2  # env groups the rollout alternates between, so the policy and the env overlap
 
 
 @dataclass(frozen=True)
@@ -133,6 +135,15 @@ def _derived_seed(*parts: int) -> int:
 
 def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
+
+
+def _part(inputs: dict[str, torch.Tensor], envs: slice) -> dict[str, torch.Tensor]:
+    return {key: value[envs] for key, value in inputs.items()}
+
+
+def _joined(parts: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
+    """Per-group inputs, each (n_g, ...), joined along the env axis."""
+    return {key: torch.cat([part[key] for part in parts]) for key in parts[0]}
 
 
 class Trainer:
@@ -246,12 +257,21 @@ class Trainer:
         """Build the train-split envs and start their episodes (``run`` does it; call it before ``train_update``)."""
         config = self.config
         runtime = TaskRuntime(config.task, split="train", episode_count=config.episodes)
-        self.env = BatchedAudioNavEnv(config.num_envs, runtime=runtime, observation_keys=self.observation_keys)
-        observations, infos = self.env.reset(seed=_derived_seed(config.seed, self.workers.rank, self.update))
+        self.groups = group_slices(config.num_envs, ENV_GROUPS)
+        keys, sizes = self.observation_keys, [group.stop - group.start for group in self.groups]
+        self.env = EnvGroups(lambda: [BatchedAudioNavEnv(size, runtime=runtime, observation_keys=keys)
+                                      for size in sizes])
+        resets = [self.env.reset(g, self.env_seed(g)) for g in range(len(self.groups))]
         self.hidden = self.policy.initial_state(config.num_envs)
-        self.storage = RolloutStorage(config.ppo.rollout_steps, self._inputs(observations, infos), self.hidden)
+        self.storage = RolloutStorage(config.ppo.rollout_steps,
+                                      _joined([self._inputs(*reset) for reset in resets]), self.hidden)
         self.returns = np.zeros(config.num_envs)
-        self.on_view_point = np.asarray(infos["privileged"]["on_view_point"], dtype=bool)
+        self.on_view_point = np.concatenate([np.asarray(infos["privileged"]["on_view_point"], dtype=bool)
+                                             for _, infos in resets])
+
+    def env_seed(self, group: int) -> int:
+        """The seed env group ``group`` is reset with when the envs start (at this update, on this rank)."""
+        return _derived_seed(self.config.seed, self.workers.rank, self.update, group)
 
     def _inputs(self, observations: dict, infos: dict) -> dict[str, torch.Tensor]:
         privileged = {key: infos["privileged"][key] for key in self.agent_class.privileged_keys}
@@ -259,38 +279,72 @@ class Trainer:
                                self.agent_class.privileged_keys)
         return {key: value.to(self.config.device) for key, value in inputs.items()}
 
+    def _act(self, group: int, inputs: dict[str, torch.Tensor], masks: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """Sample the actions of one group's envs, send them to the env worker; actions, log-probs, values."""
+        envs = self.groups[group]
+        actions, log_probs, values, self.hidden[envs] = self.policy.act(inputs, self.hidden[envs], masks, self.sampler)
+        env_actions = actions.cpu().numpy()
+        if getattr(self.agent_class, "perfect_stopping", False):
+            env_actions = np.where(self.on_view_point[envs], STOP, env_actions)
+        self.env.step_async(group, env_actions)
+        return actions, log_probs, values
+
+    def _received(self, group: int, ended: list[dict]) -> tuple[dict[str, torch.Tensor], torch.Tensor, np.ndarray]:
+        """Collect one group's step from the env worker: its next inputs, masks and rewards; ended episodes'
+        metrics are appended to ``ended``."""
+        envs = self.groups[group]
+        observations, rewards, terminated, truncated, infos = self.env.step_wait(group)
+        done = terminated | truncated
+        returns = self.returns[envs]
+        returns += rewards
+        for i in np.nonzero(done)[0]:
+            metrics = infos["final_info"]["metrics"]
+            ended.append({**{m: float(metrics[m][i]) for m in EPISODE_METRICS}, "reward": float(returns[i])})
+            returns[i] = 0.0
+        self.on_view_point[envs] = np.asarray(infos["privileged"]["on_view_point"], dtype=bool)
+        masks = torch.as_tensor(~done, dtype=torch.float32, device=self.config.device)
+        return self._inputs(observations, infos), masks, rewards
+
     def collect_rollout(self, timing: dict | None = None) -> list[dict]:
         """Fill the rollout storage (ending early if preempted) and compute its returns; the metrics of the
-        episodes that ended in it. ``timing`` accumulates ``act_seconds`` and ``env_seconds``."""
-        timing = timing if timing is not None else {"env_seconds": 0.0, "act_seconds": 0.0}
-        storage, ended = self.storage, []
-        perfect_stopping = getattr(self.agent_class, "perfect_stopping", False)
+        episodes that ended in it. ``timing`` accumulates ``act_seconds`` (policy and bookkeeping),
+        ``env_seconds`` (waiting for the env worker) and ``env_busy_seconds`` (the worker's own time).
+
+        The env groups are pipelined: while the worker steps one group, the policy acts on the next
+        group's newest inputs, so the policy and the env overlap and every action is on-policy."""
+        timing = timing if timing is not None else {}
+        for name in ("env_seconds", "act_seconds"):
+            timing.setdefault(name, 0.0)
+        storage, ended, device = self.storage, [], self.config.device
+        started = time.perf_counter()
+        waited = 0.0
+        threads = torch.get_num_threads()
+        torch.set_num_threads(max(1, threads - 1))  # one core is the env worker's during the rollout
+        inputs, masks = storage.current()
+        acted = [self._act(g, _part(inputs, envs), masks[envs]) for g, envs in enumerate(self.groups)]
         for step in range(storage.num_steps):
-            if self.workers.should_preempt(self.update, step, storage.num_steps):
+            more = step + 1 < storage.num_steps and not self.workers.should_preempt(
+                self.update, step + 1, storage.num_steps)
+            received, following = [], []
+            for group in range(len(self.groups)):
+                wait_start = time.perf_counter()
+                received.append(self._received(group, ended))
+                waited += time.perf_counter() - wait_start
+                if more:
+                    following.append(self._act(group, *received[-1][:2]))
+            actions, log_probs, values = (torch.cat(part) for part in zip(*acted, strict=True))
+            next_inputs = _joined([r[0] for r in received])
+            storage.insert(actions, log_probs, values,
+                           torch.as_tensor(np.concatenate([r[2] for r in received]), device=device),
+                           next_inputs, torch.cat([r[1] for r in received]))
+            acted = following
+            if not more:
                 break
-            start = time.perf_counter()
-            inputs, masks = storage.current()
-            actions, log_probs, values, self.hidden = self.policy.act(inputs, self.hidden, masks, self.sampler)
-            env_actions = actions.cpu().numpy()
-            if perfect_stopping:
-                env_actions = np.where(self.on_view_point, STOP, env_actions)
-            middle = time.perf_counter()
-            observations, rewards, terminated, truncated, infos = self.env.step(env_actions)
-            done = terminated | truncated
-            self.returns += rewards
-            for i in np.nonzero(done)[0]:
-                metrics = infos["final_info"]["metrics"]
-                ended.append({**{m: float(metrics[m][i]) for m in EPISODE_METRICS}, "reward": float(self.returns[i])})
-                self.returns[i] = 0.0
-            self.on_view_point = np.asarray(infos["privileged"]["on_view_point"], dtype=bool)
-            end = time.perf_counter()
-            device = self.config.device
-            storage.insert(actions, log_probs, values, torch.as_tensor(rewards, device=device),
-                           self._inputs(observations, infos),
-                           torch.as_tensor(~done, dtype=torch.float32, device=device))
-            timing["act_seconds"] += middle - start + time.perf_counter() - end
-            timing["env_seconds"] += end - middle
+        torch.set_num_threads(threads)
         self.workers.finish_rollout(self.update)
+        timing["env_seconds"] += waited
+        timing["act_seconds"] += time.perf_counter() - started - waited
+        timing["env_busy_seconds"] = timing.get("env_busy_seconds", 0.0) + self.env.busy_seconds()
         inputs, masks = storage.current()
         storage.compute_returns(self.policy.value(inputs, self.hidden, masks), self.config.ppo.gamma,
                                 self.config.ppo.gae_lambda)
@@ -299,7 +353,7 @@ class Trainer:
     def train_update(self) -> dict:
         """Collect one rollout and apply one PPO update; the update's metrics record."""
         started = time.perf_counter()
-        timing = {"env_seconds": 0.0, "act_seconds": 0.0}
+        timing = {"env_seconds": 0.0, "act_seconds": 0.0, "env_busy_seconds": 0.0}
         ended = self.collect_rollout(timing)
         collected = self.storage.steps * self.storage.num_envs
         update_start = time.perf_counter()
