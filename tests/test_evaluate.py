@@ -206,3 +206,18 @@ def test_cli_errors_are_one_line(args, message):
     assert proc.returncode == 2
     assert message in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_ctrl_c_in_a_command_says_that_finished_work_is_kept(monkeypatch, capsys):
+    import savibench.bench.env_bench as env_bench
+    from savibench.cli import main
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(env_bench, "run_env_bench", interrupted)
+    monkeypatch.setattr(sys, "argv", ["savibench", "bench", "env"])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    assert exit_info.value.code == 130
+    assert "interrupted; finished work is kept" in capsys.readouterr().err

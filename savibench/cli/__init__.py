@@ -60,5 +60,13 @@ def main() -> None:
         err.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
         sys.exit(2)
     except KeyboardInterrupt:
-        err.print("interrupted; finished work is kept (caches and partial results resume)")
-        sys.exit(130)
+        _interrupted()
+    except SystemExit as exc:
+        if exc.code == 130:  # typer turns Ctrl-C inside a command into a silent Exit(130)
+            _interrupted()
+        raise
+
+
+def _interrupted() -> None:
+    err.print("interrupted; finished work is kept (caches and partial results resume)")
+    sys.exit(130)
