@@ -355,6 +355,8 @@ def budget_text(entry: dict) -> str:
         details.append(f"{budget['training_wall_seconds'] / 3600:.1f} h")
     if budget.get("training_seed") is not None:
         details.append(f"seed {budget['training_seed']}")
+    if budget.get("training_stop_warmup"):
+        details.append(f"stop warm-up {budget['training_stop_warmup'] / 1e6:.2f}M")
     return f"{text} ({', '.join(details)})" if details else text
 
 

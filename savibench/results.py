@@ -14,7 +14,7 @@ A results file says what produced every number in it::
       "ablated_observations": [],           optional; observations zeroed for an ablation (never on a
                                             leaderboard)
       "budget": {"training_steps": null},   learned agents add training_task, _preset, _seed,
-                                            _wall_seconds, _workers
+                                            _wall_seconds, _workers, _stop_warmup
       "hardware": {"machine", "processor", "cpus", "python"},
       "date": "2026-12-13T10:00:00+00:00", "wall_seconds": 42.0,
       "complete": true,

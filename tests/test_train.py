@@ -19,10 +19,12 @@ import pytest
 import torch
 import torch.distributed as dist
 
+from savibench.envs.core import STOP
 from savibench.envs.runtime import TaskRuntime
 from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.errors import SavibenchError
 from savibench.evaluate import EvalConfig, evaluate
+from savibench.leaderboard import budget_text
 from savibench.train.checkpoint import load_checkpoint, save_checkpoint
 from savibench.train.curves import plot_runs, plot_training
 from savibench.train.distributed import Workers
@@ -258,6 +260,27 @@ DDPPO_SCRIPT = """
                f"{sys.argv[1]}/rank{workers.rank}.pt")
     workers.close()
 """
+
+
+def test_stop_warmup_masks_the_policys_stop_and_the_trainer_stops_on_view_points(tmp_path):
+    trainer = Trainer(small_config(updates=3, stop_warmup=2 * STEPS_PER_UPDATE), tmp_path)
+    trainer.start_envs()
+    records = []
+    for _ in range(3):
+        warm = trainer.stop_warmup_active
+        records.append(trainer.train_update())
+        assert not warm or bool((trainer.storage.actions != STOP).all())  # the policy's own actions
+    assert [r["stop_warmup"] for r in records] == [True, True, False] and trainer.policy.can_stop
+    trainer.steps = 0  # back in the warm-up: where the view-point flag is set, the trainer STOPs
+    trainer.train_update()
+    trainer.on_view_point[:] = True
+    ended = trainer.collect_rollout()
+    trainer.env.close()
+    assert len(ended) >= 2 and bool((trainer.storage.actions[0] != STOP).all())
+    assert "stop warm-up 0.80M" in budget_text({"budget": {"training_steps": 2_000_000, "training_preset": "cpu",
+                                                           "training_stop_warmup": 800_000}})
+    with pytest.raises(SavibenchError, match="--stop-warmup -1"):
+        small_config(stop_warmup=-1).resolved()
 
 
 def test_two_rank_ddppo_keeps_identical_parameters(trained_run, tmp_path):

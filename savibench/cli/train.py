@@ -77,13 +77,17 @@ def train_command(
                                   "(default: the preset's)."),
     val_episodes: int = typer.Option(None, "--val-episodes", help="Val-split episodes per validation run."),
     device: str = typer.Option("cpu", "--device", help="Torch device of the policy (cpu, cuda)."),
+    stop_warmup: int = typer.Option(0, "--stop-warmup", help="Env steps at the start in which the policy cannot "
+                                    "STOP and the trainer STOPs for it on a goal view point (a privileged "
+                                    "curriculum against collapsing onto STOP; results say so)."),
 ) -> None:
     """Train a learning agent with PPO; under `torchrun --nproc_per_node=P` with DD-PPO over P workers."""
     from savibench.train.distributed import Workers
     from savibench.train.trainer import TrainConfig, Trainer
 
     config = TrainConfig(agent=agent, task=task, preset=preset, steps=steps, num_envs=envs, seed=seed,
-                         episodes=episodes, val_every=val_every, val_episodes=val_episodes, device=device)
+                         episodes=episodes, val_every=val_every, val_episodes=val_episodes, device=device,
+                         stop_warmup=stop_warmup)
     workers = Workers.from_environment(device)
     try:
         trainer = Trainer(config, out, resume=resume, workers=workers)

@@ -90,7 +90,8 @@ class LearnedAgent(ABC):
         budget = {"training_steps": int(payload["steps"]), "training_task": payload.get("task"),
                   "training_preset": payload.get("preset"), "training_seed": config.get("seed"),
                   "training_wall_seconds": round(float(payload.get("wall_seconds", 0.0)), 1),
-                  "training_workers": payload.get("world_size")}
+                  "training_workers": payload.get("world_size"),
+                  "training_stop_warmup": int(config.get("stop_warmup") or 0)}
         return policy.eval(), budget
 
     def begin_episode(self, env_index: int, seed: int) -> None:

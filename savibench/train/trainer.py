@@ -86,6 +86,7 @@ class TrainConfig:
     val_every: int | None = None  # updates between validation runs; 0 for none
     val_episodes: int | None = None  # val-split episodes per validation run
     checkpoint_every: int = 1  # updates between checkpoints (1: a kill loses at most one update)
+    stop_warmup: int = 0  # env steps at the start in which the trainer STOPs on goal view points (see Trainer)
     device: str = "cpu"  # torch device of the policy and the rollout
     ppo: PPOConfig | None = None  # None: the training preset's
 
@@ -104,6 +105,8 @@ class TrainConfig:
                                  f"{config.ppo.num_minibatches} minibatches; use at least that many.")
         if config.steps < 1:
             raise SavibenchError(f"--steps {config.steps} must be at least 1.")
+        if config.stop_warmup < 0:
+            raise SavibenchError(f"--stop-warmup {config.stop_warmup} must be 0 (none) or a number of env steps.")
         return config
 
     def to_dict(self) -> dict:
@@ -147,7 +150,16 @@ def _joined(parts: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
 
 
 class Trainer:
-    """One training run in ``run_dir`` (see the module docstring)."""
+    """One training run in ``run_dir`` (see the module docstring).
+
+    With ``stop_warmup`` > 0 the run starts with a privileged curriculum: until that many env steps,
+    the policy's STOP is masked and the trainer STOPs for it on a goal view point (the evaluator's
+    perfect stopping), so early training rewards reaching the goal instead of quitting. Without it,
+    a fresh policy's random walk drifts away from the goal (negative shaping reward) while STOP ends
+    the episode at -0.01, and PPO can settle on STOPping at once, where it stays: its entropy goes to
+    0 and no step is explored again (2 of 3 seeds on a single train episode). The policy never sees
+    the privileged fact; evaluation never stops for an agent that does not declare perfect stopping.
+    """
 
     def __init__(self, config: TrainConfig, run_dir: str | Path, resume: bool = False,
                  workers: Workers | None = None):
@@ -170,6 +182,8 @@ class Trainer:
         self.workers.broadcast_parameters(self.policy)
         sync = self.workers.average_gradients if self.workers.distributed else None
         self.ppo = PPO(self.policy, self.config.ppo, sync_gradients=sync)
+        self._policy_can_stop = self.policy.can_stop
+        self._stopping_for_agent = getattr(self.agent_class, "perfect_stopping", False)
         rank = self.workers.rank
         self.rng = np.random.default_rng([self.config.seed, rank, 2])
         self.sampler = torch.Generator(self.config.device).manual_seed(_derived_seed(self.config.seed, rank, 1))
@@ -284,7 +298,7 @@ class Trainer:
         envs = self.groups[group]
         actions, log_probs, values, self.hidden[envs] = self.policy.act(inputs, self.hidden[envs], masks, self.sampler)
         env_actions = actions.cpu().numpy()
-        if getattr(self.agent_class, "perfect_stopping", False):
+        if self._stopping_for_agent:
             env_actions = np.where(self.on_view_point[envs], STOP, env_actions)
         self.env.step_async(group, env_actions)
         return actions, log_probs, values
@@ -350,8 +364,16 @@ class Trainer:
                                 self.config.ppo.gae_lambda)
         return ended
 
+    @property
+    def stop_warmup_active(self) -> bool:
+        """Whether this update is in the stop warm-up (the policy cannot STOP; the trainer does on view points)."""
+        return self.steps < self.config.stop_warmup
+
     def train_update(self) -> dict:
         """Collect one rollout and apply one PPO update; the update's metrics record."""
+        warming = self.stop_warmup_active
+        self.policy.can_stop = self._policy_can_stop and not warming
+        self._stopping_for_agent = warming or getattr(self.agent_class, "perfect_stopping", False)
         started = time.perf_counter()
         timing = {"env_seconds": 0.0, "act_seconds": 0.0, "env_busy_seconds": 0.0}
         ended = self.collect_rollout(timing)
@@ -370,7 +392,7 @@ class Trainer:
         self.wall_seconds += elapsed
         record = {"kind": "train", "update": self.update, "steps": self.steps, "episodes": self.episodes,
                   "steps_per_second": steps / elapsed, "wall_seconds": round(self.wall_seconds, 3),
-                  "update_episodes": len(ended), **losses,
+                  "update_episodes": len(ended), "stop_warmup": warming, **losses,
                   **{name: _mean([e[name] for e in ended]) for name in (*EPISODE_METRICS, "reward")},
                   **{name: round(seconds, 4) for name, seconds in timing.items()}}
         return record
