@@ -1,7 +1,8 @@
 """Learning curves of a training run (matplotlib, headless), from its ``metrics.jsonl``.
 
 Six panels against env steps: success and SPL (training episodes, smoothed over updates, with the
-validation points on top), episode reward, the PPO losses, the policy entropy, and throughput.
+validation points on top), episode reward, the PPO losses, the policy entropy, and throughput. A
+stop warm-up (see :class:`~savibench.train.trainer.Trainer`) is shaded grey.
 A training curve point is the mean over the episodes that ended in that update; updates in which
 no episode ended leave a gap. :func:`plot_runs` overlays several runs (seeds, agents) on success,
 SPL, reward and mean episode length.
@@ -85,10 +86,15 @@ def plot_training(run_dir: str | Path, out: str | Path | None = None) -> Path:
         steps, values = _series(train, key)
         ax.plot(steps, values, color="tab:purple")
         ax.set_title(title)
+    warm = [r["steps"] for r in train if r.get("stop_warmup")]
     for ax in axes.flat:
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
-    fig.suptitle(f"training run {Path(run_dir).resolve().name}")
+        if warm:  # training success there counts the trainer's STOPs on view points, not the policy's
+            ax.axvspan(0, max(warm), color="0.85", zorder=0, label="_stop warm-up")
+    fig.suptitle(f"training run {Path(run_dir).resolve().name}"
+                 + (f" (grey: stop warm-up, the trainer STOPs on view points, to {max(warm) / 1e6:.2f}M steps)"
+                    if warm else ""))
     return save_figure(fig, out)
 
 
