@@ -57,7 +57,11 @@ class TrainingView:
             table.add_row(*row)
         split = (f"waiting for env {r['env_seconds']:.1f} s, policy {r['act_seconds']:.1f} s, "
                  f"update {r['update_seconds']:.1f} s")
-        return Group(table, Text(f"last update: {split}; about {remaining / 3600:.1f} h to go at this rate"))
+        lines = [table, Text(f"last update: {split}; about {remaining / 3600:.1f} h to go at this rate")]
+        if r.get("stop_warmup"):
+            lines.append(Text("stop warm-up: the policy cannot STOP; the trainer STOPs on goal view points, so "
+                              "training success here is not the policy's own", style="yellow"))
+        return Group(*lines)
 
 
 def train_command(
