@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
 import gymnasium
 import numpy as np
 import pytest
@@ -237,3 +243,27 @@ def test_env_groups_in_a_worker_match_the_envs_stepped_here_and_report_errors_in
     with pytest.raises(SavibenchError, match="env worker process died"):
         groups.reset(0, seed=0)
     groups.close()
+
+
+def test_the_env_worker_exits_when_its_learner_dies(tmp_path):
+    script = tmp_path / "learner.py"
+    script.write_text(textwrap.dedent("""
+        import os
+        from savibench.envs.pipeline import EnvGroups
+
+        class Idle:
+            def close(self):
+                pass
+
+        groups = EnvGroups(lambda: [Idle()])
+        print(groups._process.pid, flush=True)
+        os._exit(0)  # no cleanup, as under SIGKILL
+    """))
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    worker = int(proc.stdout.split()[0])
+    status = Path(f"/proc/{worker}/status")
+    for _ in range(100):
+        if not status.exists() or "zombie" in status.read_text():
+            break
+        time.sleep(0.05)
+    assert not status.exists() or "zombie" in status.read_text(), "the env worker outlived its learner"

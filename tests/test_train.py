@@ -7,6 +7,7 @@ Runs use one train episode (so one train scene builds), two envs and 16-step rol
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import os
 import shutil
@@ -277,6 +278,24 @@ def test_stop_warmup_masks_the_policys_stop_and_the_trainer_stops_on_view_points
     ended = trainer.collect_rollout()
     trainer.env.close()
     assert len(ended) >= 2 and bool((trainer.storage.actions[0] != STOP).all())
+    import savibench.train.trainer as trainer_module
+
+    seen = []
+    real_run_episodes = trainer_module.run_episodes
+
+    def recording_run_episodes(agent, *args, **kwargs):
+        seen.append(agent.policy.can_stop)
+        return real_run_episodes(agent, *args, **kwargs)
+
+    trainer_module.run_episodes = recording_run_episodes
+    try:
+        trainer.config = dataclasses.replace(trainer.config, val_episodes=1)
+        trainer.validate()  # during the warm-up, validated as it would be evaluated: with its own STOP
+    finally:
+        trainer_module.run_episodes = real_run_episodes
+    assert seen == [True] and not trainer.policy.can_stop
+    with pytest.raises(SavibenchError, match="--stop-warmup does nothing for agent 'objectgoal'"):
+        Trainer(small_config("objectgoal", stop_warmup=100), tmp_path / "objectgoal")
     assert "stop warm-up 0.80M" in budget_text({"budget": {"training_steps": 2_000_000, "training_preset": "cpu",
                                                            "training_stop_warmup": 800_000}})
     with pytest.raises(SavibenchError, match="--stop-warmup -1"):

@@ -72,15 +72,17 @@ def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int = 16
     achieved = flops_per_step * steps_per_second / 1e9
     return {"agent": agent, "preset": preset, "num_envs": num_envs, "episodes": episodes, "threads": threads,
             "rollout_steps": trainer.config.ppo.rollout_steps, "steps_per_second": steps_per_second,
-            "shares": shares, "peak_memory_mb": _peak_memory_mb(),
+            "shares": shares, "peak_memory_mb": _peak_memory_mb(resource.RUSAGE_SELF),
+            "worker_peak_memory_mb": _peak_memory_mb(resource.RUSAGE_CHILDREN),
             "flops_per_step": flops_per_step, "achieved_gflops": achieved, "matmul_peak_gflops": peak,
             "policy_gflops": achieved / max(shares["act"] + shares["update"], 1e-9),
             "parameters": sum(p.numel() for p in trainer.policy.parameters()), "top": _top(profile)}
 
 
-def _peak_memory_mb() -> float:
-    """Peak resident memory of this process plus that of its largest child (the env worker), in MB."""
-    return sum(resource.getrusage(who).ru_maxrss for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)) / 1024
+def _peak_memory_mb(who: int) -> float:
+    """Peak resident memory in MB of this process (RUSAGE_SELF) or of its largest finished child (RUSAGE_CHILDREN:
+    the env worker, counting the pages it shares with the learner since the fork)."""
+    return resource.getrusage(who).ru_maxrss / 1024
 
 
 def _top(profile: cProfile.Profile, count: int = 8) -> list[tuple[str, float]]:

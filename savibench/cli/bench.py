@@ -122,7 +122,9 @@ def train(agent: str = typer.Option("chen", "--agent", help="Learning agent plug
     table.add_row("policy MFLOP per env step", f"{r['flops_per_step'] / 1e6:.1f}")
     table.add_row("achieved GFLOP/s (whole loop / in policy)", f"{r['achieved_gflops']:.2f} / {r['policy_gflops']:.2f}")
     table.add_row("matmul peak GFLOP/s", f"{r['matmul_peak_gflops']:.1f}")
-    table.add_row("peak memory, learner + env worker (MB)", f"{r['peak_memory_mb']:,.0f}")
+    table.add_row("peak memory, learner (MB)", f"{r['peak_memory_mb']:,.0f}")
+    table.add_row("peak memory, env worker incl. pages shared with the learner (MB)",
+                  f"{r['worker_peak_memory_mb']:,.0f}")
     console.print(table)
     console.print("where one update's time goes: " + ", ".join(f"{name} {share:.0%}" for name, share in r["top"]))
 

@@ -7,9 +7,11 @@ while the worker steps one group, the learner runs the policy on the group it ha
 as Sample Factory's double-buffered sampling does. Every action still comes from the current
 policy, so PPO stays exactly on-policy.
 
-The worker is forked on Linux (scenes and caches already loaded are shared, nothing is pickled at
-start) and spawned elsewhere. It ignores Ctrl-C, which the learner handles, and exits when the
-learner closes it or its pipe breaks. An error in the worker is re-raised in the learner: a
+The worker is forked on Linux (what the learner has loaded is shared) and spawned elsewhere, where
+``make_groups`` must be picklable (a module-level function or a ``functools.partial`` of one). It
+ignores Ctrl-C, which the learner handles, and exits when the learner closes it or dies (its end
+of the pipe is closed in the worker, so the pipe breaks); with steps still queued, closing
+terminates it at once. An error in the worker is re-raised in the learner: a
 :class:`SavibenchError` with its own one-line message, anything else with the worker's traceback.
 """
 
@@ -36,9 +38,11 @@ def group_slices(num_envs: int, groups: int) -> list[slice]:
     return [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
 
-def _serve(connection, make_groups: GroupFactory) -> None:
+def _serve(connection, learner_end, make_groups: GroupFactory) -> None:
     """The worker's loop: run the learner's commands on the groups, in order, until told to close."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if learner_end is not None:  # a forked copy of the learner's end would keep the pipe open after it dies
+        learner_end.close()
     try:
         envs = list(make_groups())
     except BaseException as error:  # noqa: BLE001 - reported to the learner, which re-raises it
@@ -90,12 +94,12 @@ class EnvGroups:
         method = "fork" if sys.platform.startswith("linux") else "spawn"
         context = multiprocessing.get_context(method)
         self._connection, child = context.Pipe()
-        self._process = context.Process(target=_serve, args=(child, make_groups), daemon=True,
-                                        name="savibench-envs")
+        self._process = context.Process(target=_serve, daemon=True, name="savibench-envs",
+                                        args=(child, self._connection if method == "fork" else None, make_groups))
         self._process.start()
         child.close()
         self._waiting: list[int] = []
-        self._finalizer = weakref.finalize(self, _shut_down, self._connection, self._process)
+        self._finalizer = weakref.finalize(self, _shut_down, self._connection, self._process, self._waiting)
         self.num_groups = self._receive()
 
     def _send(self, command: str, group: int, argument) -> None:
@@ -150,7 +154,9 @@ def _died() -> SavibenchError:
                           "rerun, with fewer --envs if memory is short.")
 
 
-def _shut_down(connection, process) -> None:
+def _shut_down(connection, process, waiting: list[int]) -> None:
+    if process.is_alive() and waiting:  # interrupted mid-rollout: the worker may be blocked sending a step
+        process.terminate()
     if process.is_alive():
         try:
             connection.send(("close", 0, None))

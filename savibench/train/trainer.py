@@ -11,7 +11,7 @@ with its own envs (see :mod:`savibench.train.distributed`) and rank 0 writes the
 Training uses the task's *train* split (train scenes, the train third of every clip) and validates
 on its *val* split. Resuming restores the policy, the optimiser, every worker's random generators
 and the counters of the last checkpoint; the envs then restart with episodes drawn from a seed
-derived from (seed, rank, update), so a resumed run is deterministic given its checkpoint, although
+derived from (seed, rank, update, env group), so a resumed run is deterministic given its checkpoint, although
 the episodes that were running at the kill are not continued.
 """
 
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import json
 import math
 import time
@@ -140,6 +141,12 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
+def _train_envs(task: str, episodes: int | None, keys: tuple[str, ...], sizes: list[int]) -> list[BatchedAudioNavEnv]:
+    """The train-split vector envs of the env groups, sharing one runtime (built in the env worker)."""
+    runtime = TaskRuntime(task, split="train", episode_count=episodes)
+    return [BatchedAudioNavEnv(size, runtime=runtime, observation_keys=keys) for size in sizes]
+
+
 def _part(inputs: dict[str, torch.Tensor], envs: slice) -> dict[str, torch.Tensor]:
     return {key: value[envs] for key, value in inputs.items()}
 
@@ -184,6 +191,9 @@ class Trainer:
         self.ppo = PPO(self.policy, self.config.ppo, sync_gradients=sync)
         self._policy_can_stop = self.policy.can_stop
         self._stopping_for_agent = getattr(self.agent_class, "perfect_stopping", False)
+        if self.config.stop_warmup and self._stopping_for_agent:
+            raise SavibenchError(f"--stop-warmup does nothing for agent {self.config.agent!r}: it trains with perfect "
+                                 "stopping throughout; leave the option out.")
         rank = self.workers.rank
         self.rng = np.random.default_rng([self.config.seed, rank, 2])
         self.sampler = torch.Generator(self.config.device).manual_seed(_derived_seed(self.config.seed, rank, 1))
@@ -270,11 +280,11 @@ class Trainer:
     def start_envs(self) -> None:
         """Build the train-split envs and start their episodes (``run`` does it; call it before ``train_update``)."""
         config = self.config
-        runtime = TaskRuntime(config.task, split="train", episode_count=config.episodes)
+        if getattr(self, "env", None) is not None:
+            self.env.close()
         self.groups = group_slices(config.num_envs, ENV_GROUPS)
-        keys, sizes = self.observation_keys, [group.stop - group.start for group in self.groups]
-        self.env = EnvGroups(lambda: [BatchedAudioNavEnv(size, runtime=runtime, observation_keys=keys)
-                                      for size in sizes])
+        self.env = EnvGroups(functools.partial(_train_envs, config.task, config.episodes, self.observation_keys,
+                                               [group.stop - group.start for group in self.groups]))
         resets = [self.env.reset(g, self.env_seed(g)) for g in range(len(self.groups))]
         self.hidden = self.policy.initial_state(config.num_envs)
         self.storage = RolloutStorage(config.ppo.rollout_steps,
@@ -329,11 +339,26 @@ class Trainer:
         timing = timing if timing is not None else {}
         for name in ("env_seconds", "act_seconds"):
             timing.setdefault(name, 0.0)
-        storage, ended, device = self.storage, [], self.config.device
+        storage, ended = self.storage, []
         started = time.perf_counter()
-        waited = 0.0
         threads = torch.get_num_threads()
         torch.set_num_threads(max(1, threads - 1))  # one core is the env worker's during the rollout
+        try:
+            waited = self._fill_storage(ended)
+        finally:
+            torch.set_num_threads(threads)
+        self.workers.finish_rollout(self.update)
+        timing["env_seconds"] += waited
+        timing["act_seconds"] += time.perf_counter() - started - waited
+        timing["env_busy_seconds"] = timing.get("env_busy_seconds", 0.0) + self.env.busy_seconds()
+        inputs, masks = storage.current()
+        storage.compute_returns(self.policy.value(inputs, self.hidden, masks), self.config.ppo.gamma,
+                                self.config.ppo.gae_lambda)
+        return ended
+
+    def _fill_storage(self, ended: list[dict]) -> float:
+        """The pipelined steps of one rollout (see :meth:`collect_rollout`); seconds spent waiting for the env."""
+        storage, device, waited = self.storage, self.config.device, 0.0
         inputs, masks = storage.current()
         acted = [self._act(g, _part(inputs, envs), masks[envs]) for g, envs in enumerate(self.groups)]
         for step in range(storage.num_steps):
@@ -354,15 +379,7 @@ class Trainer:
             acted = following
             if not more:
                 break
-        torch.set_num_threads(threads)
-        self.workers.finish_rollout(self.update)
-        timing["env_seconds"] += waited
-        timing["act_seconds"] += time.perf_counter() - started - waited
-        timing["env_busy_seconds"] = timing.get("env_busy_seconds", 0.0) + self.env.busy_seconds()
-        inputs, masks = storage.current()
-        storage.compute_returns(self.policy.value(inputs, self.hidden, masks), self.config.ppo.gamma,
-                                self.config.ppo.gae_lambda)
-        return ended
+        return waited
 
     @property
     def stop_warmup_active(self) -> bool:
@@ -399,7 +416,8 @@ class Trainer:
 
     # --- validation ----------------------------------------------------------------------------
     def validate(self) -> dict:
-        """Evaluate the current policy on the task's val split (sharded over the workers)."""
+        """Evaluate the current policy on the task's val split (sharded over the workers), as it would be
+        evaluated: with its own STOP even during a stop warm-up."""
         config = self.config
         if self._val_runtime is None:
             self._val_runtime = TaskRuntime(config.task, split="val", episode_count=config.val_episodes)
@@ -408,9 +426,13 @@ class Trainer:
         records: list[dict] = []
         agent = self.agent_class.from_policy(self.policy, training_steps=self.steps,
                                              observation_keys=self.observation_keys)
-        if mine:
-            run_episodes(agent, runtime, mine, config.seed, getattr(self.agent_class, "perfect_stopping", False),
-                         min(config.num_envs, len(mine)), records.append)
+        warm_can_stop, self.policy.can_stop = self.policy.can_stop, self._policy_can_stop  # as evaluated
+        try:
+            if mine:
+                run_episodes(agent, runtime, mine, config.seed, getattr(self.agent_class, "perfect_stopping", False),
+                             min(config.num_envs, len(mine)), records.append)
+        finally:
+            self.policy.can_stop = warm_can_stop
         records = [r for part in self.workers.gather(records) for r in part]
         return {"kind": "val", "update": self.update, "steps": self.steps, "val_episodes": len(records),
                 **{f"val_{name}": _mean([r[name] for r in records]) for name in EPISODE_METRICS}}
