@@ -160,7 +160,7 @@ def _shut_down(connection, process, waiting: list[int]) -> None:
     if process.is_alive():
         try:
             connection.send(("close", 0, None))
-        except (BrokenPipeError, OSError):
+        except OSError:
             pass
         process.join(timeout=10)
         if process.is_alive():

@@ -190,8 +190,9 @@ class Trainer:
         sync = self.workers.average_gradients if self.workers.distributed else None
         self.ppo = PPO(self.policy, self.config.ppo, sync_gradients=sync)
         self._policy_can_stop = self.policy.can_stop
-        self._stopping_for_agent = getattr(self.agent_class, "perfect_stopping", False)
-        if self.config.stop_warmup and self._stopping_for_agent:
+        self._perfect_stopping = bool(getattr(self.agent_class, "perfect_stopping", False))
+        self.env: EnvGroups | None = None
+        if self.config.stop_warmup and self._perfect_stopping:
             raise SavibenchError(f"--stop-warmup does nothing for agent {self.config.agent!r}: it trains with perfect "
                                  "stopping throughout; leave the option out.")
         rank = self.workers.rank
@@ -280,7 +281,7 @@ class Trainer:
     def start_envs(self) -> None:
         """Build the train-split envs and start their episodes (``run`` does it; call it before ``train_update``)."""
         config = self.config
-        if getattr(self, "env", None) is not None:
+        if self.env is not None:
             self.env.close()
         self.groups = group_slices(config.num_envs, ENV_GROUPS)
         self.env = EnvGroups(functools.partial(_train_envs, config.task, config.episodes, self.observation_keys,
@@ -308,7 +309,7 @@ class Trainer:
         envs = self.groups[group]
         actions, log_probs, values, self.hidden[envs] = self.policy.act(inputs, self.hidden[envs], masks, self.sampler)
         env_actions = actions.cpu().numpy()
-        if self._stopping_for_agent:
+        if self._perfect_stopping or self.stop_warmup_active:
             env_actions = np.where(self.on_view_point[envs], STOP, env_actions)
         self.env.step_async(group, env_actions)
         return actions, log_probs, values
@@ -337,7 +338,7 @@ class Trainer:
         The env groups are pipelined: while the worker steps one group, the policy acts on the next
         group's newest inputs, so the policy and the env overlap and every action is on-policy."""
         timing = timing if timing is not None else {}
-        for name in ("env_seconds", "act_seconds"):
+        for name in ("env_seconds", "act_seconds", "env_busy_seconds"):
             timing.setdefault(name, 0.0)
         storage, ended = self.storage, []
         started = time.perf_counter()
@@ -350,7 +351,7 @@ class Trainer:
         self.workers.finish_rollout(self.update)
         timing["env_seconds"] += waited
         timing["act_seconds"] += time.perf_counter() - started - waited
-        timing["env_busy_seconds"] = timing.get("env_busy_seconds", 0.0) + self.env.busy_seconds()
+        timing["env_busy_seconds"] += self.env.busy_seconds()
         inputs, masks = storage.current()
         storage.compute_returns(self.policy.value(inputs, self.hidden, masks), self.config.ppo.gamma,
                                 self.config.ppo.gae_lambda)
@@ -390,7 +391,6 @@ class Trainer:
         """Collect one rollout and apply one PPO update; the update's metrics record."""
         warming = self.stop_warmup_active
         self.policy.can_stop = self._policy_can_stop and not warming
-        self._stopping_for_agent = warming or getattr(self.agent_class, "perfect_stopping", False)
         started = time.perf_counter()
         timing = {"env_seconds": 0.0, "act_seconds": 0.0, "env_busy_seconds": 0.0}
         ended = self.collect_rollout(timing)
@@ -429,7 +429,7 @@ class Trainer:
         warm_can_stop, self.policy.can_stop = self.policy.can_stop, self._policy_can_stop  # as evaluated
         try:
             if mine:
-                run_episodes(agent, runtime, mine, config.seed, getattr(self.agent_class, "perfect_stopping", False),
+                run_episodes(agent, runtime, mine, config.seed, self._perfect_stopping,
                              min(config.num_envs, len(mine)), records.append)
         finally:
             self.policy.can_stop = warm_can_stop
