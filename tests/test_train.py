@@ -116,8 +116,10 @@ def test_the_pipelined_rollout_stores_what_each_env_and_the_policy_gave(trained_
         env = BatchedAudioNavEnv(envs.stop - envs.start, runtime=runtime, observation_keys=trainer.observation_keys)
         observations, _ = env.reset(seed=seeds[group])
         for t in range(steps + 1):
-            for key in trainer.observation_keys:
-                np.testing.assert_array_equal(observations[key], storage.inputs[key][t, envs].numpy(),
+            prepared = trainer.policy.prepare({key: torch.as_tensor(observations[key])
+                                               for key in trainer.observation_keys})
+            for key, value in prepared.items():  # stored as the encoder reads them
+                np.testing.assert_array_equal(value.numpy(), storage.inputs[key][t, envs].numpy(),
                                               err_msg=f"{key} of group {group} at step {t}")
             if t < steps:
                 observations, *_ = env.step(storage.actions[t, envs].numpy())
@@ -184,7 +186,7 @@ def test_a_fresh_policy_rarely_stops_and_reads_audio_as_log_levels():
     policy = ChenAgent.build_policy("cpu")
     inputs = {"rgb": torch.zeros(1, 8, 64, 64, 3, dtype=torch.uint8), "depth": torch.zeros(1, 8, 64, 64, 1),
               "spectrogram": torch.rand(1, 8, 65, 26, 2)}
-    logits, _, _ = policy(inputs, policy.initial_state(8), torch.ones(1, 8))
+    logits, _, _ = policy(policy.prepare(inputs), policy.initial_state(8), torch.ones(1, 8))
     stop = torch.softmax(logits, -1)[..., 0]
     assert torch.allclose(stop, torch.full_like(stop, 0.027), atol=0.005)  # ~37-step episodes at first
     levels = audio_levels(torch.log1p(torch.tensor([0.0, 1e-3, 1e-2, 1e-1, 1.0])))
@@ -330,7 +332,7 @@ def test_stragglers_are_preempted_once_60_percent_of_workers_finish():
 def test_objectgoal_trains_on_the_privileged_category_with_perfect_stopping(tmp_path):
     trainer = Trainer(small_config("objectgoal", updates=1), tmp_path)
     assert trainer.run()["steps"] == STEPS_PER_UPDATE
-    assert trainer.storage.inputs.keys() == {"rgb", "depth", "category"}
+    assert trainer.storage.inputs.keys() == {"view", "category"}  # prepared: the float RGB-D view
     assert not (trainer.storage.actions == 0).any()  # perfect stopping: its policy never STOPs itself
     first = {key: value[:1] for key, value in trainer.storage.inputs.items()}
     logits, _, _ = trainer.policy(first, trainer.policy.initial_state(2), torch.ones(1, 2))

@@ -45,9 +45,18 @@ class AudioVisualEncoder(nn.Module):
         self.with_category = with_category
         self.output_size = self.visual.output_size + self.audio.output_size + (len(CATEGORIES) if with_category else 0)
 
+    def prepare(self, observations: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """``rgb``, ``depth``, ``spectrogram`` and, if built with it, ``category`` -> the RGB-D ``view``, the
+        ``audio_levels`` and ``category``."""
+        prepared = {"view": self.visual.prepare(observations["rgb"], observations["depth"]),
+                    "audio_levels": self.audio.prepare(observations["spectrogram"])}
+        if self.with_category:
+            prepared["category"] = observations["category"]
+        return prepared
+
     def forward(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """``rgb``, ``depth``, ``spectrogram`` and, if built with it, ``category`` (B, ...) -> (B, output_size)."""
-        parts = [self.visual(inputs["rgb"], inputs["depth"]), self.audio(inputs["spectrogram"])]
+        """Prepared inputs (B, ...) -> (B, output_size)."""
+        parts = [self.visual(inputs["view"]), self.audio(inputs["audio_levels"])]
         if self.with_category:
             parts.append(inputs["category"].float())
         return torch.cat(parts, dim=-1)

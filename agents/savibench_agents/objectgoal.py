@@ -40,10 +40,15 @@ class CategoryVisualEncoder(nn.Module):
         self.visual = VisualEncoder(sizes)
         self.output_size = self.visual.output_size + len(CATEGORIES)
 
+    def prepare(self, observations: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """``rgb``, ``depth`` and ``category`` -> the RGB-D ``view`` and ``category``."""
+        return {"view": self.visual.prepare(observations["rgb"], observations["depth"]),
+                "category": observations["category"]}
+
     def forward(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """``rgb``, ``depth`` (B, ...) and ``category`` (B,) indices -> (B, output_size)."""
+        """Prepared inputs: ``view`` (B, ...) and ``category`` (B,) indices -> (B, output_size)."""
         category = nn.functional.one_hot(inputs["category"].long(), len(CATEGORIES)).float()
-        return torch.cat([self.visual(inputs["rgb"], inputs["depth"]), category], dim=-1)
+        return torch.cat([self.visual(inputs["view"]), category], dim=-1)
 
 
 class ObjectGoalAgent(LearnedAgent):

@@ -64,13 +64,13 @@ class _Imitation:
         ``labels`` (T, N), ``learn`` (T, N, False where perfect stopping forced the STOP) and
         ``agreement``: per step, (policy's most likely action, oracle action, target sounding) arrays."""
         start = self.hidden.clone()
-        inputs: dict[str, list] = {key: [] for key in (*self.keys, *self.privileged_keys)}
+        inputs: dict[str, list] = {}
         masks, labels, learn, agreement = [], [], [], []
         for _ in range(steps):
             facts = self.infos["privileged"]
-            current = policy_inputs(self.observations, facts, self.keys, self.privileged_keys)
+            current = self.policy.prepare(policy_inputs(self.observations, facts, self.keys, self.privileged_keys))
             for key, value in current.items():
-                inputs[key].append(value)
+                inputs.setdefault(key, []).append(value)
             oracle = np.asarray(facts["oracle_action"])
             forced = (np.asarray(facts["on_view_point"], dtype=bool) if self.perfect_stopping
                       else np.zeros(len(oracle), dtype=bool))

@@ -104,8 +104,8 @@ class LearnedAgent(ABC):
         """One sampled action per listed slot, from one batched forward pass of the policy."""
         facts = {key: np.array([p[key] for p in privileged]) for key in self.privileged_keys}
         device = self.policy.critic.weight.device
-        inputs = {key: value.to(device) for key, value in
-                  policy_inputs(observations, facts, self.observation_keys, self.privileged_keys).items()}
+        inputs = self.policy.prepare({key: value.to(device) for key, value in policy_inputs(
+            observations, facts, self.observation_keys, self.privileged_keys).items()})
         hidden = torch.stack([self._hidden[i] for i in env_indices])
         logits, _, hidden = self.policy({key: value.unsqueeze(0) for key, value in inputs.items()}, hidden,
                                         torch.ones(1, len(env_indices), device=device))

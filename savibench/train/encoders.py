@@ -7,8 +7,10 @@ fully connected layer with ReLU. The vision CNN uses kernels 8, 4, 3 with stride
 embeddings, a 512-unit GRU). ``cpu`` keeps every layer, kernel and stride and narrows the widths so
 that training runs at interactive speed on two cores; results trained with it must say so.
 
-Inputs are habitat's channels-last arrays as torch tensors: ``rgb`` (B, H, W, 3) uint8, ``depth``
-(B, H, W, 1) float32 in [0, 1], ``spectrogram`` (B, 65, 26, 2) float32.
+Observations are habitat's channels-last arrays as torch tensors: ``rgb`` (B, H, W, 3) uint8, ``depth``
+(B, H, W, 1) float32 in [0, 1], ``spectrogram`` (B, 65, 26, 2) float32. Each encoder's ``prepare``
+turns them into what its network reads (the float RGB-D view, the audio levels), once per observation:
+the trainer stores prepared inputs, so the PPO epochs that read each step again do not redo it.
 
 The audio CNN first maps the observed spectrogram to log levels (:func:`audio_levels`), a savibench
 choice the official encoder does not make. The observation is log1p of block-mean magnitudes, and
@@ -84,9 +86,13 @@ class VisualEncoder(nn.Module):
         self.output_size = sizes.embedding
         self.net = _conv_stack(4, sizes.visual_channels, VISUAL_KERNELS, VISUAL_STRIDES, VIEW_SHAPE, sizes.embedding)
 
-    def forward(self, rgb: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
-        """``rgb`` (B, H, W, 3) uint8 and ``depth`` (B, H, W, 1) -> (B, embedding)."""
-        view = torch.cat([rgb.float() / 255.0, depth.float()], dim=-1)
+    @staticmethod
+    def prepare(rgb: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
+        """``rgb`` (..., H, W, 3) uint8 and ``depth`` (..., H, W, 1) -> the RGB-D view (..., H, W, 4) in [0, 1]."""
+        return torch.cat([rgb.float() / 255.0, depth.float()], dim=-1)
+
+    def forward(self, view: torch.Tensor) -> torch.Tensor:
+        """The prepared RGB-D view (B, H, W, 4) -> (B, embedding)."""
         return self.net(view.permute(0, 3, 1, 2))
 
 
@@ -98,7 +104,7 @@ def audio_levels(spectrogram: torch.Tensor) -> torch.Tensor:
 
 
 class AudioEncoder(nn.Module):
-    """Binaural spectrogram (65x26x2) -> log levels -> embedding, through three convolutions and a fully
+    """Binaural spectrogram (65x26x2), as log levels -> embedding, through three convolutions and a fully
     connected layer."""
 
     def __init__(self, sizes: NetworkSizes):
@@ -107,6 +113,8 @@ class AudioEncoder(nn.Module):
         self.net = _conv_stack(SPECTROGRAM_SHAPE[2], sizes.audio_channels, AUDIO_KERNELS, AUDIO_STRIDES,
                                SPECTROGRAM_SHAPE[:2], sizes.embedding)
 
-    def forward(self, spectrogram: torch.Tensor) -> torch.Tensor:
-        """``spectrogram`` (B, 65, 26, 2) -> (B, embedding)."""
-        return self.net(audio_levels(spectrogram).permute(0, 3, 1, 2))
+    prepare = staticmethod(audio_levels)
+
+    def forward(self, levels: torch.Tensor) -> torch.Tensor:
+        """Audio levels (B, 65, 26, 2), prepared from the spectrogram by :func:`audio_levels` -> (B, embedding)."""
+        return self.net(levels.permute(0, 3, 1, 2))

@@ -1,7 +1,9 @@
 """The recurrent actor-critic every learning agent shares: encoder -> GRU -> policy and value heads.
 
 An agent supplies the observation encoder: a module with an ``output_size`` that maps a dict of
-input tensors, each (B, ...), to features (B, output_size). This module adds the GRU state encoder
+input tensors, each (B, ...), to features (B, output_size). An encoder may also have a ``prepare``
+that maps observation tensors to its inputs (a float view, log levels); :meth:`RecurrentActorCritic.prepare`
+applies it, and ``forward``, ``act`` and ``value`` take prepared inputs. This module adds the GRU state encoder
 and the two linear heads. Sequences are time-major: inputs (T, N, ...), ``masks`` (T, N) holding 0
 where a new episode starts at that step (its GRU state is zeroed there, 1 elsewhere), and the GRU
 state (N, H) between calls.
@@ -86,13 +88,18 @@ class RecurrentActorCritic(nn.Module):
             self.actor.bias[STOP_ACTION] = INITIAL_STOP_LOGIT
         nn.init.zeros_(self.critic.bias)
 
+    def prepare(self, observations: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """The encoder's inputs for observation tensors (any leading dims): its ``prepare``, if it has one."""
+        prepare = getattr(self.encoder, "prepare", None)
+        return observations if prepare is None else prepare(observations)
+
     def initial_state(self, num_envs: int) -> torch.Tensor:
         """The GRU state of ``num_envs`` fresh episodes, (N, H) zeros on the policy's device."""
         return torch.zeros(num_envs, self.hidden_size, device=self.critic.weight.device)
 
     def forward(self, inputs: dict[str, torch.Tensor], hidden: torch.Tensor, masks: torch.Tensor
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Inputs (T, N, ...), state (N, H), masks (T, N) -> logits (T, N, A), values (T, N), last state (N, H)."""
+        """Prepared inputs (T, N, ...), state (N, H), masks (T, N) -> logits (T, N, A), values (T, N), state (N, H)."""
         steps, num_envs = masks.shape
         features = self.encoder({key: value.flatten(0, 1) for key, value in inputs.items()})
         outputs, hidden = self.state_encoder(features.view(steps, num_envs, -1), hidden, masks)

@@ -302,7 +302,7 @@ class Trainer:
         privileged = {key: infos["privileged"][key] for key in self.agent_class.privileged_keys}
         inputs = policy_inputs(observations, privileged, self.observation_keys,
                                self.agent_class.privileged_keys)
-        return {key: value.to(self.config.device) for key, value in inputs.items()}
+        return self.policy.prepare({key: value.to(self.config.device) for key, value in inputs.items()})
 
     def _act(self, group: int, inputs: dict[str, torch.Tensor], masks: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """Sample the actions of one group's envs, send them to the env worker; actions, log-probs, values."""
