@@ -40,7 +40,7 @@ def matmul_peak_gflops(threads: int, repeats: int = 8) -> float:
     return 2 * MATMUL_SIZE**3 / best / 1e9
 
 
-def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int = 16, episodes: int = 4,
+def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int | None = None, episodes: int = 4,
                     updates: int = 3, warmup: int = 2, threads: int = 2, task: str = "unheard") -> dict:
     """Time ``updates`` training updates after ``warmup`` ones; see the module docstring for the figures."""
     torch.set_num_threads(threads)
@@ -70,7 +70,8 @@ def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int = 16
               for name in ("env", "act", "update", "env_busy")}
     peak = matmul_peak_gflops(threads)
     achieved = flops_per_step * steps_per_second / 1e9
-    return {"agent": agent, "preset": preset, "num_envs": num_envs, "episodes": episodes, "threads": threads,
+    return {"agent": agent, "preset": preset, "num_envs": trainer.config.num_envs, "episodes": episodes,
+            "threads": threads,
             "rollout_steps": trainer.config.ppo.rollout_steps, "steps_per_second": steps_per_second,
             "shares": shares, "peak_memory_mb": _peak_memory_mb(resource.RUSAGE_SELF),
             "worker_peak_memory_mb": _peak_memory_mb(resource.RUSAGE_CHILDREN),

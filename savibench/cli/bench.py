@@ -98,7 +98,7 @@ def env(envs: int = typer.Option(64, "--envs", help="Episodes in the vector env.
 @app.command()
 def train(agent: str = typer.Option("chen", "--agent", help="Learning agent plugin."),
           preset: str = typer.Option("cpu", "--preset", help="Training preset: cpu or paper."),
-          envs: int = typer.Option(16, "--envs", help="Envs in the rollout."),
+          envs: int | None = typer.Option(None, "--envs", help="Envs in the rollout (default: the preset's)."),
           episodes: int = typer.Option(4, "--episodes", help="Train episodes (one train scene each, up to 59)."),
           updates: int = typer.Option(3, "--updates", help="Timed PPO updates (after 2 warm-up updates)."),
           threads: int = typer.Option(2, "--threads", help="Torch threads (cores).")) -> None:
@@ -108,8 +108,8 @@ def train(agent: str = typer.Option("chen", "--agent", help="Learning agent plug
     with console.status(f"timing {agent} training updates, {preset} preset (builds train scenes on first use)"):
         r = run_train_bench(agent=agent, preset=preset, num_envs=envs, episodes=episodes, updates=updates,
                             threads=threads)
-    table = Table("figure", "value", title=f"{agent} training, {preset} preset, {envs} envs x {r['rollout_steps']} "
-                  f"steps per update, {episodes} train episodes, {threads} threads")
+    table = Table("figure", "value", title=f"{agent} training, {preset} preset, {r['num_envs']} envs x "
+                  f"{r['rollout_steps']} steps per update, {episodes} train episodes, {threads} threads")
     table.add_row("end-to-end steps/s", f"{r['steps_per_second']:,.0f}")
     for name, label in (("env", "waiting for the env worker"), ("act", "policy in rollout"), ("update", "PPO update")):
         table.add_row(f"time {label}", f"{r['shares'][name]:.0%}")

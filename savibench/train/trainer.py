@@ -66,9 +66,13 @@ class TrainPreset:
 # steps on 32 GPUs); a two-hour run on two cores makes ~500 such updates, in which chen did not
 # move off a uniform policy (entropy still 1.386 after 16 updates, 0.97 of it after 53).
 CPU_PPO = PPOConfig(lr=1e-3, rollout_steps=64)
+# 32 envs: each policy call (16 envs per pipelined group) and each GRU step of the update then
+# serve twice the samples for about the same fixed cost. `savibench bench train` measured 1,076
+# end-to-end steps/s against 886 with 16 envs (2 cores); 2,048 steps per update.
+CPU_ENVS = 32
 
 TRAIN_PRESETS = {
-    "cpu": TrainPreset(steps=5_000_000, num_envs=16, val_every=100, val_episodes=50, ppo=CPU_PPO),
+    "cpu": TrainPreset(steps=5_000_000, num_envs=CPU_ENVS, val_every=50, val_episodes=50, ppo=CPU_PPO),
     "paper": TrainPreset(steps=300_000_000, num_envs=10, val_every=500, val_episodes=500),
 }
 
