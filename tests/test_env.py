@@ -267,3 +267,26 @@ def test_the_env_worker_exits_when_its_learner_dies(tmp_path):
             break
         time.sleep(0.05)
     assert not status.exists() or "zombie" in status.read_text(), "the env worker outlived its learner"
+
+
+def test_an_env_worker_whose_learner_dies_mid_step_exits_without_a_traceback(tmp_path):
+    script = tmp_path / "learner.py"
+    script.write_text(textwrap.dedent("""
+        import os, time
+        import numpy as np
+        from savibench.envs.pipeline import EnvGroups
+
+        class Slow:
+            def step(self, actions):
+                time.sleep(0.5)
+                return actions
+
+            def close(self):
+                pass
+
+        groups = EnvGroups(lambda: [Slow()])
+        groups.step_async(0, np.array([1]))
+        os._exit(0)  # killed while the worker is stepping
+    """))
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr  # stderr closes when the worker exits

@@ -68,10 +68,14 @@ def _serve(connection, learner_end, make_groups: GroupFactory) -> None:
             else:
                 raise SavibenchError(f"unknown env worker command {command!r}.")
         except BaseException as error:  # noqa: BLE001
-            connection.send(("error", _describe(error)))
-            continue
-        busy += time.perf_counter() - started
-        connection.send(("ok", result))
+            reply = ("error", _describe(error))
+        else:
+            busy += time.perf_counter() - started
+            reply = ("ok", result)
+        try:
+            connection.send(reply)
+        except OSError:  # the learner is gone (killed mid-step): nobody is left to tell
+            break
     for env in envs:
         env.close()
     connection.close()
