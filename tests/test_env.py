@@ -11,6 +11,7 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 import pytest
+import torch
 from gymnasium.utils.env_checker import check_env
 
 import savibench.envs  # noqa: F401  (registers the env)
@@ -24,6 +25,7 @@ from savibench.episodes import fewest_actions
 from savibench.errors import SavibenchError
 from savibench.planning import fewest_actions_action
 from savibench.tasks import task_names
+from savibench.train.policy import policy_inputs
 
 SMALL = 4  # episodes per small runtime: they land in the first scenes of the split
 
@@ -290,3 +292,23 @@ def test_an_env_worker_whose_learner_dies_mid_step_exits_without_a_traceback(tmp
     """))
     proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr  # stderr closes when the worker exits
+
+
+def test_the_privileged_goal_vector_is_the_goal_in_the_agents_heading_frame(unheard_runtime):
+    episode = unheard_runtime.episodes[0]
+    scene = unheard_runtime.scene(episode.scene_id)
+    batch = make_batch(unheard_runtime, 1, observation_keys=())
+    batch.reset_env(0, episode)
+    gx, gy, _ = episode.goal_position
+    for node in (0, len(scene.node_positions) // 2):
+        x, y, _ = scene.node_positions[node]
+        # heading 0 faces +x, and each left turn adds a quarter turn counterclockwise (+x -> +y)
+        for heading, expected in ((0, (gx - x, -(gy - y))), (1, (gy - y, gx - x)), (2, (x - gx, gy - y)),
+                                  (3, (y - gy, x - gx))):
+            batch.states[0].node, batch.states[0].heading = node, heading
+            vector = batch.info(0)["privileged"]["goal_vector"]
+            np.testing.assert_allclose(vector, [*expected, np.hypot(gx - x, gy - y)], atol=1e-5)
+    vector_env = BatchedAudioNavEnv(3, runtime=unheard_runtime, observation_keys=())
+    _, infos = vector_env.reset(seed=0)
+    inputs = policy_inputs({}, infos["privileged"], (), ("goal_vector",))  # as a policy reads it: (B, 3)
+    assert inputs["goal_vector"].shape == (3, 3) and inputs["goal_vector"].dtype == torch.float32

@@ -393,3 +393,18 @@ def test_chen_reads_the_target_category_where_the_task_gives_it(trained_run, tmp
     save_checkpoint(older, {k: v for k, v in load_checkpoint(unheard_run / "checkpoint.pt").items()
                             if k != "observation_keys"})
     assert ChenAgent(checkpoint=str(older)).observation_keys == ChenAgent.observation_keys
+
+
+def test_pointgoal_reads_the_goal_vector_and_its_sounding_variant_only_while_the_target_sounds(tmp_path):
+    from savibench_agents.pointgoal import SoundingPointGoalAgent
+
+    trainer = Trainer(small_config("pointgoal", updates=1), tmp_path)
+    assert trainer.run()["steps"] == STEPS_PER_UPDATE
+    assert trainer.storage.inputs.keys() == {"view", "goal"}
+    assert (trainer.storage.inputs["goal"][..., 3] == 1).all()  # always shown
+    policy = SoundingPointGoalAgent.build_policy("cpu")
+    observations = {"rgb": torch.zeros(2, 64, 64, 3, dtype=torch.uint8), "depth": torch.zeros(2, 64, 64, 1),
+                    "goal_vector": torch.tensor([[5.0, -2.0, 5.4], [5.0, -2.0, 5.4]]),
+                    "sound_on": torch.tensor([True, False])}
+    goal = policy.prepare(observations)["goal"]
+    torch.testing.assert_close(goal, torch.tensor([[0.5, -0.2, 0.54, 1.0], [0.0, 0.0, 0.0, 0.0]]))

@@ -34,7 +34,10 @@ def policy_inputs(observations: dict[str, np.ndarray], privileged: dict[str, np.
                   observation_keys: Sequence[str], privileged_keys: Sequence[str]) -> dict[str, torch.Tensor]:
     """The declared observations and privileged facts of a batch (each (B, ...)) as tensors."""
     inputs = {key: torch.as_tensor(observations[key]) for key in observation_keys}
-    inputs.update({key: torch.as_tensor(np.asarray(privileged[key])) for key in privileged_keys})
+    for key in privileged_keys:
+        value = np.asarray(privileged[key])
+        # A vector fact (e.g. goal_vector) is an object array of per-env arrays in gymnasium's info layout.
+        inputs[key] = torch.as_tensor(np.stack(value) if value.dtype == object else value)
     return inputs
 
 
