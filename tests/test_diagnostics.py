@@ -7,6 +7,7 @@ import torch
 
 from savibench.bench.cues import HIGH_BAND, plot_cues, run_cue_bench
 from savibench.bench.imitation import _Imitation, imitation_loss, run_imitation_bench
+from savibench.bench.probe import MOVES, QUADRANTS, collect_sounding_steps, fit_probe, majority_baseline
 from savibench.errors import SavibenchError
 from savibench.sim.audio import N_FFT, POOL, SAMPLE_RATE
 
@@ -48,6 +49,27 @@ def test_imitation_gives_a_perfect_stopping_agent_its_privileged_inputs_and_forc
     assert r["perfect_stopping"] and math.isfinite(r["final_loss"]) and r["final_loss"] < 10.0
 
 
+def test_the_probe_labels_sounding_steps_and_finds_a_level_difference_that_is_there():
+    steps = collect_sounding_steps("unheard", "test", 4, 30, num_envs=4)
+    n = len(steps["action"])
+    assert 0 < n <= 120 and steps["spectrogram"].shape == (n, 65, 26, 2)
+    assert steps["action"].max() < len(MOVES) and steps["quadrant"].max() < len(QUADRANTS)
+    # Synthetic steps whose labels are written into the ears' levels: the probe must read them.
+    generator = torch.Generator().manual_seed(0)
+
+    def synthetic(count: int) -> dict[str, torch.Tensor]:
+        action = torch.randint(0, 3, (count,), generator=generator)
+        quadrant = torch.randint(0, 4, (count,), generator=generator)
+        level = 0.01 * torch.rand(count, 65, 26, 2, generator=generator)
+        level[..., 0] *= (1.0 + action.float()).view(-1, 1, 1)  # the left ear louder with each move index
+        level[:, :20, :, 1] *= (1.0 + quadrant.float()).view(-1, 1, 1)  # the right ear's low band with the quadrant
+        return {"spectrogram": torch.log1p(level), "action": action, "quadrant": quadrant}
+
+    history = fit_probe(synthetic(2048), synthetic(512), epochs=6)
+    assert history[-1]["action"] > 0.9 and history[-1]["quadrant"] > 0.9
+    assert majority_baseline(torch.tensor([0, 1, 1, 2])) == 0.5
+
+
 def test_bad_diagnostic_input_is_a_one_line_error():
     with pytest.raises(SavibenchError, match="does not train"):
         run_imitation_bench(agent="random", steps=64)
@@ -55,3 +77,5 @@ def test_bad_diagnostic_input_is_a_one_line_error():
         run_imitation_bench(agent="chen", mix=2.0)
     with pytest.raises(SavibenchError, match="at least 1 step"):
         run_cue_bench(steps=0)
+    with pytest.raises(SavibenchError, match="at least 1 step"):
+        collect_sounding_steps("unheard", "test", 4, 0)

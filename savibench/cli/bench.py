@@ -163,6 +163,29 @@ def cues(task: str = typer.Option("unheard", "--task", help="Task name or TOML p
 
 
 @app.command()
+def probe(task: str = typer.Option("unheard", "--task", help="Task name or TOML path."),
+          split: str = typer.Option("val", "--split", help="Split the probe is scored on (it trains on train)."),
+          preset: str = typer.Option("cpu", "--preset", help="Training preset whose audio CNN is probed."),
+          train_steps: int = typer.Option(1200, "--train-steps", help="Random-walk steps per env on the train split."),
+          test_steps: int = typer.Option(300, "--test-steps", help="Random-walk steps per env on --split."),
+          epochs: int = typer.Option(8, "--epochs", help="Passes over the train steps."),
+          envs: int = typer.Option(32, "--envs", help="Envs walked together.")) -> None:
+    """How much goal direction an audio CNN reads from one sounding step, trained with the oracle's labels."""
+    from savibench.bench.probe import run_probe_bench
+
+    with console.status(f"walking and fitting the {preset} audio CNN on {task} (train -> {split})"):
+        r = run_probe_bench(task=task, test_split=split, preset=preset, train_steps=train_steps,
+                            test_steps=test_steps, epochs=epochs, num_envs=envs)
+    table = Table("epoch", "train loss", "oracle's next move", "goal bearing quadrant",
+                  title=f"{preset} audio CNN probe: {r['train_samples']:,} train-split sounding steps, accuracy on "
+                  f"{r['test_samples']:,} {split} steps (unseen homes and clips)")
+    for epoch, h in enumerate(r["history"], 1):
+        table.add_row(str(epoch), f"{h['loss']:.3f}", f"{h['action']:.1%}", f"{h['quadrant']:.1%}")
+    table.add_row("majority", "-", f"{r['baseline']['action']:.1%}", f"{r['baseline']['quadrant']:.1%}")
+    console.print(table)
+
+
+@app.command()
 def imitation(agent: str = typer.Option("chen", "--agent", help="Learning agent plugin."),
               task: str = typer.Option("unheard", "--task", help="Task name or TOML path."),
               preset: str = typer.Option("cpu", "--preset", help="Training preset (network widths)."),
