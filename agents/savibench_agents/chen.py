@@ -10,7 +10,7 @@ Sizes per training preset (``--preset``):
     paper   conv channels 32-64-32 (vision and audio), 512-wide embeddings, GRU 512 (the paper's)
     cpu     conv channels 8-16-16, 128-wide embeddings, GRU 128
 Training: PPO with the training preset's settings (``paper``: SAVi's official ones; ``cpu``: the
-same but 64-step rollouts and lr 1e-3, see :mod:`savibench.train.trainer`); actions are sampled per
+same but 32 envs, 64-step rollouts and lr 1e-3, see :mod:`savibench.train.trainer`); actions are sampled per
 episode slot with a seeded generator (:class:`savibench.train.agent.LearnedAgent`). The audio CNN
 reads the spectrogram as log levels (:func:`savibench.train.encoders.audio_levels`).
 

@@ -12,7 +12,7 @@ Sizes per training preset (``--preset``):
     paper   conv channels 32-64-32, 512-wide visual embedding, GRU 512 (the paper's)
     cpu     conv channels 8-16-16, 128-wide visual embedding, GRU 128
 Training: PPO with the training preset's settings (``paper``: SAVi's official ones; ``cpu``: the
-same but 64-step rollouts and lr 1e-3, see :mod:`savibench.train.trainer`).
+same but 32 envs, 64-step rollouts and lr 1e-3, see :mod:`savibench.train.trainer`).
 
 Shipped weights (``weights/objectgoal-unheard-cpu.pt``, float16): seed 0 of ``savibench train --agent
 objectgoal --task unheard --preset cpu``. It hears nothing, so the same weights serve every task.

@@ -61,14 +61,15 @@ class TrainPreset:
     ppo: PPOConfig = field(default_factory=PPOConfig)  # PPO hyperparameters
 
 
-# The cpu preset updates 2.3x as often (64-step rollouts) with a 4x learning rate. The official
-# schedule makes 4 Adam steps of 2.5e-4 per rollout and saturates after ~8,000 updates (100M
-# steps on 32 GPUs); a two-hour run on two cores makes ~500 such updates, in which chen did not
-# move off a uniform policy (entropy still 1.386 after 16 updates, 0.97 of it after 53).
+# The cpu preset's learning rate is 4x the official one. The official schedule makes 4 Adam steps
+# of 2.5e-4 per rollout and saturates after ~8,000 updates (100M steps on 32 GPUs); a two-hour run
+# on two cores makes ~500 such updates, in which chen did not move off a uniform policy (entropy
+# still 1.386 after 16 updates, 0.97 of it after 53). Rollouts are 64 steps of 32 envs
+# (2,048 steps per update; the official worker's are 150 x 10): each policy call (16 envs per
+# pipelined group) and each GRU step of the update then serve twice the samples of 16 envs for
+# about the same fixed cost. `savibench bench train` measured 1,066 end-to-end steps/s against 886
+# with 16 envs (2 cores); pointgoal learnt with it (63.6 % unheard Success after 1M steps).
 CPU_PPO = PPOConfig(lr=1e-3, rollout_steps=64)
-# 32 envs: each policy call (16 envs per pipelined group) and each GRU step of the update then
-# serve twice the samples for about the same fixed cost. `savibench bench train` measured 1,076
-# end-to-end steps/s against 886 with 16 envs (2 cores); 2,048 steps per update.
 CPU_ENVS = 32
 
 TRAIN_PRESETS = {
