@@ -2,12 +2,21 @@
 
 import math
 
+import numpy as np
 import pytest
 import torch
 
 from savibench.bench.cues import HIGH_BAND, plot_cues, run_cue_bench
 from savibench.bench.imitation import _Imitation, imitation_loss, run_imitation_bench
-from savibench.bench.probe import MOVES, QUADRANTS, collect_sounding_steps, fit_probe, majority_baseline
+from savibench.bench.probe import (
+    MOVES,
+    QUADRANTS,
+    bearing_quadrant,
+    collect_sounding_steps,
+    fit_probe,
+    majority_baseline,
+    run_probe_bench,
+)
 from savibench.errors import SavibenchError
 from savibench.sim.audio import N_FFT, POOL, SAMPLE_RATE
 
@@ -53,7 +62,10 @@ def test_the_probe_labels_sounding_steps_and_finds_a_level_difference_that_is_th
     steps = collect_sounding_steps("unheard", "test", 4, 30, num_envs=4)
     n = len(steps["action"])
     assert 0 < n <= 120 and steps["spectrogram"].shape == (n, 65, 26, 2)
-    assert steps["action"].max() < len(MOVES) and steps["quadrant"].max() < len(QUADRANTS)
+    assert len(steps["quadrant"]) == n and set(steps["action"].tolist()) <= set(range(len(MOVES)))
+    forward, rightward = np.array([3.0, 0.5, -4.0, 0.2, 2.0]), np.array([0.5, -3.0, 1.0, 5.0, 2.1])
+    assert [QUADRANTS[q] for q in bearing_quadrant(forward, rightward)] == ["ahead", "left", "behind", "right",
+                                                                          "right"]
     # Synthetic steps whose labels are written into the ears' levels: the probe must read them.
     generator = torch.Generator().manual_seed(0)
 
@@ -79,3 +91,5 @@ def test_bad_diagnostic_input_is_a_one_line_error():
         run_cue_bench(steps=0)
     with pytest.raises(SavibenchError, match="at least 1 step"):
         collect_sounding_steps("unheard", "test", 4, 0)
+    with pytest.raises(SavibenchError, match="trains on the train split"):
+        run_probe_bench(test_split="train")

@@ -4,13 +4,15 @@
 benchmark asks the learner's own question: trained with labels, how well does an audio CNN of the
 training preset's size predict, from a single sounding spectrogram,
 
-* the oracle's next action (MOVE_FORWARD, TURN_LEFT or TURN_RIGHT: the first move of the fewest-
-  actions path, which is where the sound's path through the doorways leads), and
+* the oracle's next action (MOVE_FORWARD, TURN_LEFT or TURN_RIGHT: the first move of a shortest path,
+  :func:`savibench.planning.geodesic_actions`, which is where the sound's path through the doorways
+  leads; a path that starts behind the agent is a TURN_LEFT), and
 * the quadrant of the goal's straight-line bearing (ahead, left, behind, right)?
 
 Steps come from uniformly random movements; each walk STOPs after :data:`WALK_STEPS` steps, so that
-most steps lie within the sound's duration (silent steps are dropped). The probe trains on the train
-split's homes and clips and is scored on another split's (default val): unseen homes and sounds. Each
+most steps lie within the sound's duration (silent steps, and steps whose oracle action is STOP, are
+dropped). The probe trains on the train split's homes and clips and is scored on another split's (default
+val): unseen homes, and on a task whose sounds are unheard also unseen clips. Each
 accuracy is set against its majority baseline (always answering the most common label of the scored
 steps). A probe that barely beats its baseline says the single-step cue is weak, whatever the RL.
 """
@@ -34,6 +36,13 @@ QUADRANTS = ("ahead", "left", "behind", "right")
 BATCH = 256
 
 
+def bearing_quadrant(forward: np.ndarray, rightward: np.ndarray) -> np.ndarray:
+    """Indices into :data:`QUADRANTS` of goal offsets in the agent's frame (90-degree sectors centred on
+    ahead, left, behind and right)."""
+    bearing = np.arctan2(-rightward, forward)  # counter-clockwise from ahead: left is +90 degrees
+    return np.floor((bearing + np.pi / 4) / (np.pi / 2)).astype(int) % 4
+
+
 def collect_sounding_steps(task: str, split: str, episodes: int | None, steps: int, num_envs: int = 32,
                            seed: int = 0) -> dict[str, torch.Tensor]:
     """Random walks' sounding steps: ``spectrogram`` (n, 65, 26, 2), ``action`` (n,) indices into
@@ -49,14 +58,13 @@ def collect_sounding_steps(task: str, split: str, episodes: int | None, steps: i
     for _ in range(steps):
         facts = infos["privileged"]
         oracle = np.asarray(facts["oracle_action"])
-        sounding = np.asarray(facts["sound_on"], dtype=bool) & (oracle != STOP)  # STOP: on a goal view point
+        # STOP is the oracle's action on a goal view point (and where the goal cannot be reached)
+        sounding = np.asarray(facts["sound_on"], dtype=bool) & (oracle != STOP)
         if sounding.any():
             forward, rightward, _ = np.stack(facts["goal_vector"])[sounding].T
-            # bearing measured counter-clockwise from ahead, so that left is +90 degrees
-            bearing = np.arctan2(-rightward, forward)
             parts["spectrogram"].append(observations["spectrogram"][sounding])
             parts["action"].append(np.searchsorted(MOVES, oracle[sounding]))
-            parts["quadrant"].append(np.floor((bearing + np.pi / 4) / (np.pi / 2)).astype(int) % 4)
+            parts["quadrant"].append(bearing_quadrant(forward, rightward))
         actions = np.where(age >= WALK_STEPS, STOP, rng.integers(1, 4, num_envs))
         observations, _, terminated, truncated, infos = env.step(actions)
         age = np.where(terminated | truncated, 0, age + 1)
@@ -87,7 +95,7 @@ def fit_probe(train: dict[str, torch.Tensor], test: dict[str, torch.Tensor], pre
             optimizer.step()
             total, count = total + float(loss.detach()) * len(batch), count + len(batch)
         with torch.no_grad():
-            out = head(encoder(test_levels))
+            out = torch.cat([head(encoder(chunk)) for chunk in test_levels.split(BATCH * 4)])
         history.append({"loss": total / count,
                         "action": float((out[:, :len(MOVES)].argmax(1) == test["action"]).float().mean()),
                         "quadrant": float((out[:, len(MOVES):].argmax(1) == test["quadrant"]).float().mean())})
@@ -102,6 +110,8 @@ def majority_baseline(labels: torch.Tensor) -> float:
 def run_probe_bench(task: str = "unheard", test_split: str = "val", preset: str = "cpu", train_steps: int = 1200,
                     test_steps: int = 300, epochs: int = 8, num_envs: int = 32, seed: int = 0) -> dict:
     """Collect train-split and ``test_split`` sounding steps, fit the probe; its per-epoch history and baselines."""
+    if test_split == "train":
+        raise SavibenchError("the probe trains on the train split; score it on another (--split val or test).")
     train = collect_sounding_steps(task, "train", None, train_steps, num_envs, seed)
     test = collect_sounding_steps(task, test_split, None, test_steps, num_envs, seed + 1)
     return {"task": task, "test_split": test_split, "preset": preset, "train_samples": len(train["action"]),

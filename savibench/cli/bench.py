@@ -178,7 +178,7 @@ def probe(task: str = typer.Option("unheard", "--task", help="Task name or TOML 
                             test_steps=test_steps, epochs=epochs, num_envs=envs)
     table = Table("epoch", "train loss", "oracle's next move", "goal bearing quadrant",
                   title=f"{preset} audio CNN probe: {r['train_samples']:,} train-split sounding steps, accuracy on "
-                  f"{r['test_samples']:,} {split} steps (unseen homes and clips)")
+                  f"{r['test_samples']:,} {split} steps (unseen homes)")
     for epoch, h in enumerate(r["history"], 1):
         table.add_row(str(epoch), f"{h['loss']:.3f}", f"{h['action']:.1%}", f"{h['quadrant']:.1%}")
     table.add_row("majority", "-", f"{r['baseline']['action']:.1%}", f"{r['baseline']['quadrant']:.1%}")

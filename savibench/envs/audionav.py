@@ -24,8 +24,9 @@ Terminated on STOP (a success if the agent stands on a view point of the goal in
 instance of the category is a failure). Truncated after ``max_steps`` (500) steps.
 
 ## Privileged information
-``info["privileged"]`` holds what an honest agent must not see: goal position and category, the
-geodesic distance, whether the sound is on, whether the agent is on a view point. When an
+``info["privileged"]`` holds what an honest agent must not see: goal position and category, the goal's
+offset from the agent in its heading frame (``goal_vector``), the geodesic distance, whether the sound is
+on, whether the agent is on a view point, its node and heading, the oracle's next action. When an
 episode ends, ``info["metrics"]`` holds its Success, SPL, SNA, DTG, SWS.
 
 ## Usage

@@ -196,13 +196,14 @@ class NavigationBatch:
 
     # --- facts for evaluators and privileged agents --------------------------------------------
     @staticmethod
-    def _goal_vector(s: EpisodeState) -> np.ndarray:
-        """(3,) float32: the goal object's position from the agent, [forward, rightward, straight-line
+    def _goal_vectors(states: list[EpisodeState]) -> np.ndarray:
+        """(B, 3) float32: each goal object's position from its agent, [forward, rightward, straight-line
         distance] in metres, in the agent's heading frame (habitat's PointGoal with GPS and compass)."""
-        delta = np.asarray(s.episode.goal_position, dtype=np.float64) - s.scene.node_positions[s.node]
-        f = HEADING_VECTORS[s.heading]
-        return np.array([(delta[:2] * f[:2]).sum(), delta[0] * f[1] - delta[1] * f[0], np.hypot(delta[0], delta[1])],
-                        dtype=np.float32)
+        delta = (np.array([s.episode.goal_position for s in states], dtype=np.float64)
+                 - np.stack([s.scene.node_positions[s.node] for s in states]))
+        f = HEADING_VECTORS[[s.heading for s in states]]
+        return np.stack([(delta[:, :2] * f[:, :2]).sum(axis=1), delta[:, 0] * f[:, 1] - delta[:, 1] * f[:, 0],
+                         np.hypot(delta[:, 0], delta[:, 1])], axis=1).astype(np.float32)
 
     def info(self, i: int) -> dict:
         """Per-env info: privileged facts, and the episode's metrics once it has ended."""
@@ -210,7 +211,7 @@ class NavigationBatch:
         e = s.episode
         info = {"episode_id": e.episode_id, "scene_id": e.scene_id, "privileged": {
             "goal_position": np.asarray(e.goal_position, dtype=np.float32),
-            "goal_vector": self._goal_vector(s),
+            "goal_vector": self._goal_vectors([s])[0],
             "category": CATEGORY_INDEX[e.object_category],
             "geodesic_distance": float(s.goal_distance[s.node]),
             "sound_on": self.sound_on(s), "on_view_point": s.node in e.view_points,
@@ -241,7 +242,7 @@ class NavigationBatch:
 
         privileged = {
             "goal_position": objects([np.asarray(s.episode.goal_position, dtype=np.float32) for s in states]),
-            "goal_vector": objects([self._goal_vector(s) for s in states]),
+            "goal_vector": objects(list(self._goal_vectors(states))),
             "category": np.array([CATEGORY_INDEX[s.episode.object_category] for s in states]),
             "geodesic_distance": np.array([float(s.goal_distance[s.node]) for s in states]),
             "sound_on": np.array([s.steps <= s.episode.duration for s in states]),

@@ -46,11 +46,10 @@ def _serve(connection, learner_end, make_groups: GroupFactory) -> None:
     try:
         envs = list(make_groups())
     except BaseException as error:  # noqa: BLE001 - reported to the learner, which re-raises it
-        connection.send(("error", _describe(error)))
+        _reply(connection, ("error", _describe(error)))
         return
-    connection.send(("ok", len(envs)))
-    busy = 0.0
-    while True:
+    serving, busy = _reply(connection, ("ok", len(envs))), 0.0
+    while serving:
         try:
             command, group, argument = connection.recv()
         except (EOFError, OSError):
@@ -72,13 +71,19 @@ def _serve(connection, learner_end, make_groups: GroupFactory) -> None:
         else:
             busy += time.perf_counter() - started
             reply = ("ok", result)
-        try:
-            connection.send(reply)
-        except OSError:  # the learner is gone (killed mid-step): nobody is left to tell
-            break
+        serving = _reply(connection, reply)
     for env in envs:
         env.close()
     connection.close()
+
+
+def _reply(connection, message) -> bool:
+    """Send ``message`` to the learner; False if it is gone (killed), when nobody is left to tell."""
+    try:
+        connection.send(message)
+    except OSError:
+        return False
+    return True
 
 
 def _describe(error: BaseException) -> tuple[bool, str]:

@@ -10,7 +10,9 @@ that training runs at interactive speed on two cores; results trained with it mu
 Observations are habitat's channels-last arrays as torch tensors: ``rgb`` (B, H, W, 3) uint8, ``depth``
 (B, H, W, 1) float32 in [0, 1], ``spectrogram`` (B, 65, 26, 2) float32. Each encoder's ``prepare``
 turns them into what its network reads (the float RGB-D view, the audio levels), once per observation:
-the trainer stores prepared inputs, so the PPO epochs that read each step again do not redo it.
+the trainer stores prepared inputs, so the PPO epochs that read each step again do not redo it. The
+float view takes 64 KB a step against 28 KB for the uint8 RGB and the depth: 164 MB of rollout storage
+for the cpu preset's 32 envs x 65 steps.
 
 The audio CNN first maps the observed spectrogram to log levels (:func:`audio_levels`), a savibench
 choice the official encoder does not make. The observation is log1p of block-mean magnitudes, and

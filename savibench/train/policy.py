@@ -91,8 +91,11 @@ class RecurrentActorCritic(nn.Module):
             self.actor.bias[STOP_ACTION] = INITIAL_STOP_LOGIT
         nn.init.zeros_(self.critic.bias)
 
+    @torch.no_grad()
     def prepare(self, observations: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """The encoder's inputs for observation tensors (any leading dims): its ``prepare``, if it has one."""
+        """The encoder's inputs for observation tensors (any leading dims): its ``prepare``, if it has one.
+        No gradient flows through it: prepared inputs are stored, so an encoder's ``prepare`` must not
+        hold learnt parameters."""
         prepare = getattr(self.encoder, "prepare", None)
         return observations if prepare is None else prepare(observations)
 
@@ -115,7 +118,7 @@ class RecurrentActorCritic(nn.Module):
     def act(self, inputs: dict[str, torch.Tensor], hidden: torch.Tensor, masks: torch.Tensor,
             generator: torch.Generator | None = None
             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Sample one action per env: inputs (N, ...), state (N, H), masks (N,) ->
+        """Sample one action per env: prepared inputs (N, ...), state (N, H), masks (N,) ->
         actions (N,), their log-probabilities (N,), values (N,) and the new state (N, H)."""
         logits, values, hidden = self({key: value.unsqueeze(0) for key, value in inputs.items()}, hidden,
                                       masks.unsqueeze(0))
@@ -125,6 +128,6 @@ class RecurrentActorCritic(nn.Module):
 
     @torch.no_grad()
     def value(self, inputs: dict[str, torch.Tensor], hidden: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
-        """The value (N,) of inputs (N, ...) after state (N, H), masks (N,)."""
+        """The value (N,) of prepared inputs (N, ...) after state (N, H), masks (N,)."""
         _, values, _ = self({key: value.unsqueeze(0) for key, value in inputs.items()}, hidden, masks.unsqueeze(0))
         return values[0]

@@ -85,8 +85,8 @@ class RolloutStorage:
             envs = torch.as_tensor(group, device=self.values.device)
 
             def pick(value: torch.Tensor, envs: torch.Tensor = envs) -> torch.Tensor:
-                # index_select, not value[:steps, envs]: advanced indexing of the uint8 RGB frames is
-                # ~12x slower on CPU (13.6 vs 1.1 ms for 64 steps x 8 envs) for the same copy.
+                # index_select, not value[:steps, envs]: advanced indexing of image frames is ~12x
+                # slower on CPU (13.6 vs 1.1 ms for 64 steps x 8 envs of uint8 RGB) for the same copy.
                 return value[:steps].index_select(1, envs)
 
             yield Minibatch(
