@@ -32,6 +32,12 @@ DISTANCE_REWARD_SCALE = 1.0
 DISTRACTOR_HEIGHT = 1.0  # m above the distractor's node
 
 
+def _heading_frame(delta: np.ndarray, headings: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets (B, 3) in the world -> their forward and rightward parts (B,) for agents facing ``headings``."""
+    f = HEADING_VECTORS[headings]
+    return (delta * f).sum(axis=1), delta[:, 0] * f[:, 1] - delta[:, 1] * f[:, 0]
+
+
 @dataclass
 class EpisodeState:
     """Mutable state of one running episode."""
@@ -188,9 +194,7 @@ class NavigationBatch:
                           for s in states])
         start_heading = np.array([s.episode.start_heading for s in states])
         heading = np.array([s.heading for s in states])
-        f = HEADING_VECTORS[start_heading]
-        forward = (delta * f).sum(axis=1)
-        rightward = delta[:, 0] * f[:, 1] - delta[:, 1] * f[:, 0]
+        forward, rightward = _heading_frame(delta, start_heading)
         turn = ((heading - start_heading + 2) % 4 - 2) * np.pi / 2
         return np.stack([forward, rightward, turn, [s.steps for s in states]], axis=1).astype(np.float32)
 
@@ -201,9 +205,8 @@ class NavigationBatch:
         distance] in metres, in the agent's heading frame (habitat's PointGoal with GPS and compass)."""
         delta = (np.array([s.episode.goal_position for s in states], dtype=np.float64)
                  - np.stack([s.scene.node_positions[s.node] for s in states]))
-        f = HEADING_VECTORS[[s.heading for s in states]]
-        return np.stack([(delta[:, :2] * f[:, :2]).sum(axis=1), delta[:, 0] * f[:, 1] - delta[:, 1] * f[:, 0],
-                         np.hypot(delta[:, 0], delta[:, 1])], axis=1).astype(np.float32)
+        forward, rightward = _heading_frame(delta, np.array([s.heading for s in states]))
+        return np.stack([forward, rightward, np.hypot(delta[:, 0], delta[:, 1])], axis=1).astype(np.float32)
 
     def info(self, i: int) -> dict:
         """Per-env info: privileged facts, and the episode's metrics once it has ended."""
