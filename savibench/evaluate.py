@@ -26,11 +26,11 @@ import numpy as np
 from savibench import __version__
 from savibench.agents import get_plugin
 from savibench.envs.audionav import make_batch
-from savibench.envs.core import STOP
 from savibench.envs.runtime import TaskRuntime
 from savibench.episodes import episodes_hash
 from savibench.errors import SavibenchError
 from savibench.metrics import aggregate, episode_metrics
+from savibench.planning import stop_on_view_points
 from savibench.results import SCHEMA_VERSION, load_results, save_results
 from savibench.sim.presets import GENERATOR_VERSION
 from savibench.sim.render import ray_backend
@@ -115,6 +115,10 @@ def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect
     """Play ``episodes`` with ``agent`` in batches of ``num_envs`` slots; ``on_record`` gets each record.
     The ``ablated`` observations reach the agent as zeros."""
     runtime.task.require_observations(agent.observation_keys, f"agent {agent.name!r}")
+    labels_read = sorted(set(getattr(agent, "label_keys", ())) & set(agent.privileged_keys))
+    if labels_read:
+        raise SavibenchError(f"agent {agent.name!r} asks for its training label {labels_read[0]!r} when acting "
+                             "(it is in both label_keys and privileged_keys); labels are for training only.")
     unread = sorted(set(ablated) - set(agent.observation_keys))
     if unread:
         raise SavibenchError(f"cannot ablate {unread[0]!r}: agent {agent.name!r} does not read it (it reads "
@@ -134,8 +138,7 @@ def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect
         infos = [batch.info(i)["privileged"] for i in active]
         privileged = [{k: info[k] for k in agent.privileged_keys} for info in infos]
         actions = np.asarray(agent.act(active, observations, privileged), dtype=np.int64).reshape(-1)
-        if perfect_stopping:
-            actions = np.where([info["on_view_point"] for info in infos], STOP, actions)
+        actions = stop_on_view_points(actions, [info["on_view_point"] for info in infos], perfect_stopping)
         _, terminated, truncated, step_infos = batch.step(actions, active)
         still = []
         for slot, done, info in zip(active, terminated | truncated, step_infos, strict=True):

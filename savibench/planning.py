@@ -21,6 +21,14 @@ def bad_action(action: object, what: str = "action") -> SavibenchError:
                           "3 TURN_RIGHT.")
 
 
+def stop_on_view_points(actions: np.ndarray, on_view_point: np.ndarray, enabled: bool = True) -> np.ndarray:
+    """The one STOP override (perfect stopping, the stop warm-up): STOP wherever the agent stands on a goal
+    view point, the agent's own actions elsewhere; ``actions`` unchanged when not ``enabled``."""
+    if not enabled:
+        return actions
+    return np.where(np.asarray(on_view_point, dtype=bool), STOP, actions)
+
+
 def geodesic_actions(scene: Scene, goal_distance: np.ndarray) -> np.ndarray:
     """(N, 4) int8: the next action on a shortest (metres) path to the nearest goal node from every
     node and heading; STOP on a goal node.

@@ -85,8 +85,8 @@ def test_training_runs_and_an_update_reduces_the_loss_on_a_fixed_batch(trained_r
     learner.update(trainer.storage, np.random.default_rng(0))
     assert learner.evaluate_loss(trainer.storage) < before - 1e-3
     with torch.no_grad():  # checked from first principles, not with the loss code under test
-        logits, _, _ = policy_only.policy(batch.inputs, batch.hidden, batch.masks)
-        _, values, _ = learner.policy(batch.inputs, batch.hidden, batch.masks)
+        logits = policy_only.policy(batch.inputs, batch.state, batch.masks).logits
+        values = learner.policy(batch.inputs, batch.state, batch.masks).values
     log_probs = torch.log_softmax(logits, -1).gather(-1, batch.actions.unsqueeze(-1)).squeeze(-1)
     assert ((log_probs - batch.old_log_probs) * batch.advantages).mean() > 0  # towards better-than-expected actions
     assert ((values - batch.returns) ** 2).mean() < ((batch.old_values - batch.returns) ** 2).mean()
@@ -107,7 +107,7 @@ def test_the_pipelined_rollout_stores_what_each_env_and_the_policy_gave(trained_
     assert steps == 16
     inputs = {key: value[:steps] for key, value in storage.inputs.items()}
     with torch.no_grad():
-        logits, values, _ = trainer.policy(inputs, storage.initial_hidden, storage.masks[:steps])
+        logits, values, _, _ = trainer.policy(inputs, storage.initial_state, storage.masks[:steps])
     log_probs = torch.log_softmax(logits, -1).gather(-1, storage.actions[:steps].unsqueeze(-1)).squeeze(-1)
     torch.testing.assert_close(log_probs, storage.log_probs[:steps], rtol=1e-4, atol=1e-5)
     torch.testing.assert_close(values, storage.values[:steps], rtol=1e-4, atol=1e-5)
@@ -186,7 +186,7 @@ def test_a_fresh_policy_rarely_stops_and_reads_audio_as_log_levels():
     policy = ChenAgent.build_policy("cpu")
     inputs = {"rgb": torch.zeros(1, 8, 64, 64, 3, dtype=torch.uint8), "depth": torch.zeros(1, 8, 64, 64, 1),
               "spectrogram": torch.rand(1, 8, 65, 26, 2)}
-    logits, _, _ = policy(policy.prepare(inputs), policy.initial_state(8), torch.ones(1, 8))
+    logits = policy(policy.prepare(inputs), policy.initial_state(8), torch.ones(1, 8)).logits
     stop = torch.softmax(logits, -1)[..., 0]
     assert torch.allclose(stop, torch.full_like(stop, 0.027), atol=0.005)  # ~37-step episodes at first
     levels = audio_levels(torch.log1p(torch.tensor([0.0, 1e-3, 1e-2, 1e-1, 1.0])))
@@ -335,7 +335,7 @@ def test_objectgoal_trains_on_the_privileged_category_with_perfect_stopping(tmp_
     assert trainer.storage.inputs.keys() == {"view", "category"}  # prepared: the float RGB-D view
     assert not (trainer.storage.actions == 0).any()  # perfect stopping: its policy never STOPs itself
     first = {key: value[:1] for key, value in trainer.storage.inputs.items()}
-    logits, _, _ = trainer.policy(first, trainer.policy.initial_state(2), torch.ones(1, 2))
+    logits = trainer.policy(first, trainer.policy.initial_state(2), torch.ones(1, 2)).logits
     assert torch.softmax(logits, -1)[..., 0].max() == 0 and torch.isfinite(torch.log_softmax(logits, -1)).all()
 
 

@@ -25,7 +25,7 @@ from savibench.envs.runtime import TaskRuntime
 from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.errors import SavibenchError
 from savibench.evaluate import run_episodes
-from savibench.planning import STOP, TURN_LEFT
+from savibench.planning import TURN_LEFT, stop_on_view_points
 from savibench.tasks import load_task
 from savibench.train.policy import policy_inputs
 from savibench.train.trainer import CPU_PPO, trainable_agent
@@ -54,7 +54,7 @@ class _Imitation:
         self.policy = self.agent_class.build_policy(preset, self.keys)
         self.env = BatchedAudioNavEnv(num_envs, runtime=runtime, observation_keys=self.keys)
         self.observations, self.infos = self.env.reset(seed=seed)
-        self.hidden = self.policy.initial_state(num_envs)
+        self.state = self.policy.initial_state(num_envs)
         self.masks = torch.zeros(num_envs)
         self.rng = np.random.default_rng(seed)
         self.sampler = torch.Generator().manual_seed(seed)
@@ -63,7 +63,7 @@ class _Imitation:
         """``steps`` steps, as ``inputs`` (T, N, ...), ``start`` state (N, H), ``masks`` (T, N), oracle
         ``labels`` (T, N), ``learn`` (T, N, False where perfect stopping forced the STOP) and
         ``agreement``: per step, (policy's most likely action, oracle action, target sounding) arrays."""
-        start = self.hidden.clone()
+        start = {key: value.clone() for key, value in self.state.items()}
         inputs: dict[str, list] = {}
         masks, labels, learn, agreement = [], [], [], []
         for _ in range(steps):
@@ -78,12 +78,11 @@ class _Imitation:
             labels.append(torch.as_tensor(oracle))
             learn.append(torch.as_tensor(~forced))
             with torch.no_grad():
-                logits, _, self.hidden = self.policy({k: v.unsqueeze(0) for k, v in current.items()}, self.hidden,
-                                                     self.masks.unsqueeze(0))
-            own = torch.multinomial(torch.softmax(logits[0], -1), 1, generator=self.sampler).squeeze(1).numpy()
-            agreement.append((logits[0].argmax(-1).numpy()[~forced], oracle[~forced],
+                logits, _, self.state, _ = self.policy.step(current, self.state, self.masks)
+            own = torch.multinomial(torch.softmax(logits, -1), 1, generator=self.sampler).squeeze(1).numpy()
+            agreement.append((logits.argmax(-1).numpy()[~forced], oracle[~forced],
                               np.asarray(facts["sound_on"], dtype=bool)[~forced]))
-            actions = np.where(forced, STOP, np.where(self.rng.random(len(oracle)) < mix, own, oracle))
+            actions = stop_on_view_points(np.where(self.rng.random(len(oracle)) < mix, own, oracle), forced)
             self.observations, _, terminated, truncated, self.infos = self.env.step(actions)
             self.masks = torch.as_tensor(~(terminated | truncated), dtype=torch.float32)
         return {"inputs": {key: torch.stack(value) for key, value in inputs.items()}, "start": start,
@@ -93,7 +92,7 @@ class _Imitation:
 
 def imitation_loss(policy: nn.Module, rollout: dict) -> torch.Tensor:
     """Cross-entropy of the policy's actions against the oracle's, over a rollout's learnable steps."""
-    logits, _, _ = policy(rollout["inputs"], rollout["start"], rollout["masks"])
+    logits = policy(rollout["inputs"], rollout["start"], rollout["masks"]).logits
     learn = rollout["learn"].flatten()
     return nn.functional.cross_entropy(logits.flatten(0, 1)[learn], rollout["labels"].flatten()[learn])
 

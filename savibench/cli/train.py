@@ -58,6 +58,9 @@ class TrainingView:
         split = (f"waiting for env {r['env_seconds']:.1f} s, policy {r['act_seconds']:.1f} s, "
                  f"update {r['update_seconds']:.1f} s")
         lines = [table, Text(f"last update: {split}; about {remaining / 3600:.1f} h to go at this rate")]
+        auxiliary = [f"{name} {_number(r.get(name))}" for name in r.get("auxiliary_losses", ())]
+        if auxiliary:
+            lines.append(Text("auxiliary losses: " + ", ".join(auxiliary)))
         if r.get("stop_warmup"):
             lines.append(Text("stop warm-up: the policy cannot STOP; the trainer STOPs on goal view points, so "
                               "training success here is not the policy's own", style="yellow"))
@@ -84,6 +87,12 @@ def train_command(
     stop_warmup: int = typer.Option(0, "--stop-warmup", help="Env steps at the start in which the policy cannot "
                                     "STOP and the trainer STOPs for it on a goal view point (a privileged "
                                     "curriculum against collapsing onto STOP; results say so)."),
+    init_from: Path = typer.Option(None, "--init-from", help="Start from this checkpoint's weights (an earlier "
+                                   "stage of the same agent and preset); the budget counts its steps too."),
+    freeze: list[str] = typer.Option([], "--freeze", help="A policy part that does not train (repeatable; the "
+                                     "error for an unknown one lists the agent's parts)."),
+    reinit: list[str] = typer.Option([], "--reinit", help="A policy part left freshly initialised with --init-from "
+                                     "(repeatable)."),
 ) -> None:
     """Train a learning agent with PPO; under `torchrun --nproc_per_node=P` with DD-PPO over P workers."""
     from savibench.train.distributed import Workers
@@ -91,7 +100,8 @@ def train_command(
 
     config = TrainConfig(agent=agent, task=task, preset=preset, steps=steps, num_envs=envs, seed=seed,
                          episodes=episodes, val_every=val_every, val_episodes=val_episodes, device=device,
-                         stop_warmup=stop_warmup)
+                         stop_warmup=stop_warmup, init_from=str(init_from) if init_from else None,
+                         freeze=tuple(freeze), reinit=tuple(reinit))
     workers = Workers.from_environment(device)
     try:
         trainer = Trainer(config, out, resume=resume, workers=workers)

@@ -20,7 +20,7 @@ import torch
 
 from savibench.errors import SavibenchError
 from savibench.train.checkpoint import load_checkpoint
-from savibench.train.policy import RecurrentActorCritic, policy_inputs
+from savibench.train.policy import ActorCritic, join_states, policy_inputs
 
 
 def shipped_weights(package: str, filename: str) -> str | None:
@@ -30,12 +30,17 @@ def shipped_weights(package: str, filename: str) -> str | None:
 
 
 class LearnedAgent(ABC):
-    """An agent whose policy is a :class:`RecurrentActorCritic` trained by ``savibench train``."""
+    """An agent whose policy is an :class:`~savibench.train.policy.ActorCritic` trained by ``savibench train``.
+
+    ``label_keys`` names training-only labels (privileged facts its auxiliary losses read in training,
+    e.g. ``goal_vector``); they never reach ``act``, and evaluation refuses an agent that also lists one
+    in ``privileged_keys``."""
 
     name: str
     version: str
     observation_keys: tuple[str, ...]
     privileged_keys: tuple[str, ...] = ()
+    label_keys: tuple[str, ...] = ()
     trains = True
     default_checkpoint: str | None = None
     perfect_stopping = False  # trained (and meant to be evaluated) with the evaluator's perfect stopping
@@ -45,7 +50,7 @@ class LearnedAgent(ABC):
 
     @classmethod
     @abstractmethod
-    def build_policy(cls, preset: str, observation_keys: tuple[str, ...] | None = None) -> RecurrentActorCritic:
+    def build_policy(cls, preset: str, observation_keys: tuple[str, ...] | None = None) -> ActorCritic:
         """A freshly initialised policy with training preset ``preset``'s network sizes, reading
         ``observation_keys`` (default: the declared ``observation_keys``)."""
 
@@ -55,24 +60,24 @@ class LearnedAgent(ABC):
         return (*cls.observation_keys, *(k for k in cls.optional_observation_keys if k in task_observations))
 
     @classmethod
-    def from_policy(cls, policy: RecurrentActorCritic, training_steps: int | None = None,
+    def from_policy(cls, policy: ActorCritic, training_steps: int | None = None,
                     observation_keys: tuple[str, ...] | None = None) -> LearnedAgent:
         """An agent acting with an in-memory ``policy`` (validation during training)."""
         agent = cls(policy=policy, training_steps=training_steps)
         agent.observation_keys = tuple(observation_keys or cls.observation_keys)
         return agent
 
-    def __init__(self, checkpoint: str | None = None, policy: RecurrentActorCritic | None = None,
+    def __init__(self, checkpoint: str | None = None, policy: ActorCritic | None = None,
                  training_steps: int | None = None):
         self.budget = {"training_steps": training_steps}
         if policy is None:
             policy, self.budget = self._load(checkpoint or self.default_checkpoint)
         self.policy = policy
         self.training_steps = self.budget["training_steps"]
-        self._hidden: dict[int, torch.Tensor] = {}
+        self._state: dict[int, dict[str, torch.Tensor]] = {}
         self._generators: dict[int, torch.Generator] = {}
 
-    def _load(self, checkpoint: str | None) -> tuple[RecurrentActorCritic, dict]:
+    def _load(self, checkpoint: str | None) -> tuple[ActorCritic, dict]:
         if checkpoint is None:
             raise SavibenchError(f"agent {self.name!r} has no shipped checkpoint; train one with `savibench train "
                                  f"--agent {self.name} --task TASK --out RUN_DIR` and pass --checkpoint "
@@ -87,31 +92,37 @@ class LearnedAgent(ABC):
             raise SavibenchError(f"checkpoint {str(Path(checkpoint))!r} does not fit agent {self.name!r} "
                                  f"{self.version} ({first}); pass a checkpoint trained with this version.") from None
         config = payload.get("config") or {}
-        budget = {"training_steps": int(payload["steps"]), "training_task": payload.get("task"),
+        stages = list(payload.get("stages") or [])
+        budget = {"training_steps": int(payload["steps"]) + sum(int(stage["steps"]) for stage in stages),
+                  "training_task": payload.get("task"),
                   "training_preset": payload.get("preset"), "training_seed": config.get("seed"),
                   "training_wall_seconds": round(float(payload.get("wall_seconds", 0.0)), 1),
                   "training_workers": payload.get("world_size"),
                   "training_stop_warmup": int(config.get("stop_warmup") or 0)}
+        if stages:  # a later stage: its budget counts every stage's env steps
+            budget["training_stage_steps"] = [int(stage["steps"]) for stage in stages] + [int(payload["steps"])]
+            budget["training_frozen"] = list(config.get("freeze") or [])
+        if payload.get("label_keys"):
+            budget["training_labels"] = list(payload["label_keys"])
         return policy.eval(), budget
 
     def begin_episode(self, env_index: int, seed: int) -> None:
         """Clear slot ``env_index``'s memory and seed its action sampling for a new episode."""
-        self._hidden[env_index] = self.policy.initial_state(1)[0]
+        self._state[env_index] = self.policy.initial_state(1)
         self._generators[env_index] = torch.Generator().manual_seed(seed)
 
     @torch.inference_mode()
     def act(self, env_indices: list[int], observations: dict[str, np.ndarray], privileged: list[dict]) -> np.ndarray:
         """One sampled action per listed slot, from one batched forward pass of the policy."""
         facts = {key: np.array([p[key] for p in privileged]) for key in self.privileged_keys}
-        device = self.policy.critic.weight.device
+        device = self.policy.device
         inputs = self.policy.prepare({key: value.to(device) for key, value in policy_inputs(
             observations, facts, self.observation_keys, self.privileged_keys).items()})
-        hidden = torch.stack([self._hidden[i] for i in env_indices])
-        logits, _, hidden = self.policy({key: value.unsqueeze(0) for key, value in inputs.items()}, hidden,
-                                        torch.ones(1, len(env_indices), device=device))
-        probabilities = torch.softmax(logits[0], dim=-1).cpu()
+        state = join_states([self._state[i] for i in env_indices])
+        output = self.policy.step(inputs, state, torch.ones(len(env_indices), device=device))
+        probabilities = torch.softmax(output.logits, dim=-1).cpu()
         actions = np.empty(len(env_indices), dtype=np.int64)
         for k, slot in enumerate(env_indices):
             actions[k] = torch.multinomial(probabilities[k], 1, generator=self._generators[slot]).item()
-            self._hidden[slot] = hidden[k]
+            self._state[slot] = {key: value[k : k + 1] for key, value in output.state.items()}
         return actions

@@ -11,7 +11,10 @@ A checkpoint is a dict of tensors, numbers, strings, lists and dicts only, so it
     observation_keys            the observations the policy reads (absent in early checkpoints: the agent's)
     update, steps, episodes     counters after the update it was written at
     wall_seconds, world_size    training time so far, number of DD-PPO workers
-    policy, optimizer           state dicts
+    label_keys                  training-only labels its losses read (absent or [] for none)
+    stages                      earlier stages it started from (--init-from): steps, task, checkpoint hash
+    policy, optimizer           state dicts (optimizer: PPO's)
+    objective_optimizers        the rollout objectives' optimiser states, by name
     rng                         per worker: numpy bit-generator state, torch sampling generator state
     best_val_spl                best validation SPL so far (NaN before the first validation)
 
@@ -42,7 +45,8 @@ def save_checkpoint(path: Path, payload: dict) -> None:
 
 
 _EXPORTED_KEYS = ("format", "format_version", "agent", "agent_version", "task", "preset", "config", "update",
-                  "steps", "episodes", "wall_seconds", "world_size", "best_val_spl", "observation_keys")
+                  "steps", "episodes", "wall_seconds", "world_size", "best_val_spl", "observation_keys", "label_keys",
+                  "stages")
 
 
 def export_weights(checkpoint: str | Path, out: str | Path) -> dict:

@@ -16,7 +16,7 @@ from torch import nn
 
 from savibench.train.rollout import Minibatch, RolloutStorage
 
-LOSS_NAMES = ("loss", "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction")
+LOSS_NAMES = ("loss", "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction")  # + auxiliary ones
 
 
 @dataclass(frozen=True)
@@ -37,53 +37,89 @@ class PPOConfig:
 
 
 def ppo_losses(policy: nn.Module, batch: Minibatch, config: PPOConfig) -> dict[str, torch.Tensor]:
-    """The PPO objective's parts on one minibatch; ``loss`` is the total to minimise."""
-    logits, values, _ = policy(batch.inputs, batch.hidden, batch.masks)
-    all_log_probs = torch.log_softmax(logits, dim=-1)
+    """The PPO objective's parts on one minibatch, plus the policy's auxiliary loss terms under their own
+    names; ``loss`` is the total to minimise (the auxiliary terms come weighted by the policy)."""
+    output = policy(batch.inputs, batch.state, batch.masks)
+    all_log_probs = torch.log_softmax(output.logits, dim=-1)
     log_probs = all_log_probs.gather(-1, batch.actions.unsqueeze(-1)).squeeze(-1)
     entropy = -(all_log_probs.exp() * all_log_probs).sum(-1).mean()
     ratio = torch.exp(log_probs - batch.old_log_probs)
     surrogate = torch.min(ratio * batch.advantages,
                           ratio.clamp(1 - config.clip, 1 + config.clip) * batch.advantages)
     policy_loss = -surrogate.mean()
+    values = output.values
     clipped_values = batch.old_values + (values - batch.old_values).clamp(-config.clip, config.clip)
     value_loss = 0.5 * torch.max((values - batch.returns) ** 2, (clipped_values - batch.returns) ** 2).mean()
     loss = config.value_coef * value_loss + policy_loss - config.entropy_coef * entropy
+    auxiliary = policy.auxiliary_losses(output, batch)
+    clash = sorted(set(auxiliary) & set(LOSS_NAMES))
+    if clash:
+        raise ValueError(f"auxiliary loss names {clash} clash with PPO's own; rename them")
+    for term in auxiliary.values():
+        loss = loss + term
     with torch.no_grad():
         approx_kl = (batch.old_log_probs - log_probs).mean()
         clip_fraction = ((ratio - 1).abs() > config.clip).float().mean()
     return {"loss": loss, "policy_loss": policy_loss, "value_loss": value_loss, "entropy": entropy,
-            "approx_kl": approx_kl, "clip_fraction": clip_fraction}
+            "approx_kl": approx_kl, "clip_fraction": clip_fraction, **auxiliary}
 
 
 class PPO:
-    """The optimiser and the update step of one policy."""
+    """The optimisers and the update step of one policy: the policy's rollout objectives first, each with
+    its own optimiser, then PPO (with its auxiliary losses) over the policy's parameter groups."""
 
     def __init__(self, policy: nn.Module, config: PPOConfig,
                  sync_gradients: Callable[[list[torch.Tensor]], None] | None = None):
         self.policy = policy
         self.config = config
         self.sync_gradients = sync_gradients
-        self.optimizer = torch.optim.Adam(policy.parameters(), lr=config.lr, eps=config.adam_eps)
+        self.optimizer = torch.optim.Adam(policy.parameter_groups(config.lr), lr=config.lr, eps=config.adam_eps)
+        self.objectives = policy.rollout_objectives()
+
+    def _step(self, loss: torch.Tensor, optimizer: torch.optim.Optimizer, max_grad_norm: float | None) -> None:
+        parameters = [p for group in optimizer.param_groups for p in group["params"] if p.requires_grad]
+        optimizer.zero_grad()
+        loss.backward()
+        if self.sync_gradients is not None:
+            self.sync_gradients([p.grad for p in parameters])
+        if max_grad_norm is not None:
+            nn.utils.clip_grad_norm_(parameters, max_grad_norm)
+        optimizer.step()
 
     def update(self, storage: RolloutStorage, rng: np.random.Generator) -> dict[str, float]:
-        """``epochs`` passes of ``num_minibatches`` gradient steps over a rollout; the mean of each loss part."""
-        totals = dict.fromkeys(LOSS_NAMES, 0.0)
-        parameters = [p for p in self.policy.parameters() if p.requires_grad]
+        """The rollout objectives, then ``epochs`` passes of ``num_minibatches`` PPO steps over a rollout; the
+        mean of each loss part (a rollout objective's under its name)."""
+        totals: dict[str, float] = {}
+        for objective in self.objectives:
+            losses = []
+            for _ in range(objective.epochs):
+                for batch in storage.minibatches(objective.num_minibatches, rng):
+                    loss = objective.loss(self.policy, batch)
+                    self._step(loss, objective.optimizer, objective.max_grad_norm)
+                    losses.append(float(loss.detach()))
+            totals[objective.name] = float(np.mean(losses))
+        sums: dict[str, float] = {}
         count = 0
         for _ in range(self.config.epochs):
             for batch in storage.minibatches(self.config.num_minibatches, rng):
                 parts = ppo_losses(self.policy, batch, self.config)
-                self.optimizer.zero_grad()
-                parts["loss"].backward()
-                if self.sync_gradients is not None:
-                    self.sync_gradients([p.grad for p in parameters])
-                nn.utils.clip_grad_norm_(parameters, self.config.max_grad_norm)
-                self.optimizer.step()
-                for name in LOSS_NAMES:
-                    totals[name] += float(parts[name].detach())
+                self._step(parts["loss"], self.optimizer, self.config.max_grad_norm)
+                for name, value in parts.items():
+                    sums[name] = sums.get(name, 0.0) + float(value.detach())
                 count += 1
-        return {name: total / count for name, total in totals.items()}
+        return {**{name: total / count for name, total in sums.items()}, **totals}
+
+    def state_dict(self) -> dict:
+        """The optimisers' states (PPO's, and each rollout objective's by name)."""
+        return {"ppo": self.optimizer.state_dict(),
+                "objectives": {objective.name: objective.optimizer.state_dict() for objective in self.objectives}}
+
+    def load_state_dict(self, state: dict) -> None:
+        """The inverse of :meth:`state_dict`."""
+        self.optimizer.load_state_dict(state["ppo"])
+        for objective in self.objectives:
+            if objective.name in state["objectives"]:
+                objective.optimizer.load_state_dict(state["objectives"][objective.name])
 
     @torch.no_grad()
     def evaluate_loss(self, storage: RolloutStorage) -> float:

@@ -1,12 +1,16 @@
 """The training loop: batched env -> rollout -> PPO update, with metrics, validation and checkpoints.
 
 One process is the default; under ``torchrun --nproc_per_node=P`` every process is a DD-PPO worker
-with its own envs (see :mod:`savibench.train.distributed`) and rank 0 writes the run directory::
+with its own envs (see :mod:`savibench.train.distributed`) and rank 0 writes the run directory
+(:mod:`savibench.train.run_dir`; the checkpoint is rewritten every ``checkpoint_every`` updates).
 
-    RUN_DIR/run.json        the resolved configuration (checked on --resume)
-    RUN_DIR/metrics.jsonl   one JSON line per update ("kind": "train"), plus one per validation ("val")
-    RUN_DIR/checkpoint.pt   the latest checkpoint, rewritten atomically every ``checkpoint_every`` updates
-    RUN_DIR/best.pt         the checkpoint with the best validation SPL (the later one on ties)
+The policy may be any :class:`~savibench.train.policy.ActorCritic` (a GRU's state or a memory), add
+auxiliary losses, parameter groups and rollout objectives, and learn from training-only labels: the
+agent's ``label_keys`` (privileged facts such as ``goal_vector`` or ``category``) are stored with the
+rollout for its losses and never reach its inputs. A run can start from another run's weights with
+some parts re-initialised and some frozen (:mod:`savibench.train.stages`), and an agent that acts
+through multi-step options trains on decision steps (:mod:`savibench.train.options`), its budget in
+env steps.
 
 Training uses the task's *train* split (train scenes, the train third of every clip) and validates
 on its *val* split. Resuming restores the policy, the optimiser, every worker's random generators
@@ -20,7 +24,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
-import json
 import math
 import time
 from collections.abc import Callable
@@ -31,20 +34,21 @@ import numpy as np
 import torch
 
 from savibench.agents import get_plugin
-from savibench.envs.core import STOP
 from savibench.envs.pipeline import EnvGroups, group_slices
 from savibench.envs.runtime import TaskRuntime
 from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.errors import SavibenchError, unknown
 from savibench.evaluate import run_episodes
-from savibench.sim.cache import atomic_write_bytes
+from savibench.planning import stop_on_view_points
 from savibench.tasks import Task, load_task
-from savibench.train import BEST_NAME, CHECKPOINT_NAME, METRICS_FILE, RUN_FILE
 from savibench.train import checkpoint as checkpoints
 from savibench.train.distributed import Workers
-from savibench.train.policy import policy_inputs
-from savibench.train.ppo import PPO, PPOConfig
+from savibench.train.options import OptionVectorEnv
+from savibench.train.policy import assign_envs, fact_tensors, join_states, policy_inputs, select_envs
+from savibench.train.ppo import LOSS_NAMES, PPO, PPOConfig
 from savibench.train.rollout import RolloutStorage
+from savibench.train.run_dir import RunDirectory
+from savibench.train.stages import freeze_parts, init_policy, stage_record
 
 EPISODE_METRICS = ("success", "spl", "sna", "dtg", "sws")
 ENV_GROUPS = 2  # env groups the rollout alternates between, so the policy and the env overlap
@@ -95,6 +99,9 @@ class TrainConfig:
     stop_warmup: int = 0  # env steps at the start in which the trainer STOPs on goal view points (see Trainer)
     device: str = "cpu"  # torch device of the policy and the rollout
     ppo: PPOConfig | None = None  # None: the training preset's
+    init_from: str | None = None  # a checkpoint whose weights the policy starts from (an earlier stage)
+    freeze: tuple[str, ...] = ()  # policy parts whose parameters do not train
+    reinit: tuple[str, ...] = ()  # policy parts left freshly initialised when starting --init-from
 
     def resolved(self) -> TrainConfig:
         """This configuration with the preset's defaults filled in, checked."""
@@ -122,7 +129,8 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict) -> TrainConfig:
         """The inverse of :meth:`to_dict`."""
-        return cls(**{**data, "ppo": PPOConfig(**data["ppo"]) if data.get("ppo") else None})
+        return cls(**{**data, "ppo": PPOConfig(**data["ppo"]) if data.get("ppo") else None,
+                      **{key: tuple(data.get(key) or ()) for key in ("freeze", "reinit")}})
 
 
 def trainable_agent(name: str, task: Task) -> tuple[type, tuple[str, ...]]:
@@ -134,8 +142,19 @@ def trainable_agent(name: str, task: Task) -> tuple[type, tuple[str, ...]]:
         raise SavibenchError(f"agent {name!r} does not train (its class has trains = False); "
                              "choose a learning agent, e.g. chen or objectgoal.")
     task.require_observations(agent_class.observation_keys, f"agent {name!r}")
+    check_labels(agent_class, name)
     keys_for = getattr(agent_class, "observation_keys_for", None)
     return agent_class, tuple(keys_for(task.observations) if keys_for else agent_class.observation_keys)
+
+
+def check_labels(agent_class: type, name: str) -> tuple[str, ...]:
+    """The agent's training-only labels; a one-line error for one it also reads at act time."""
+    labels = tuple(getattr(agent_class, "label_keys", ()))
+    read = sorted(set(labels) & set(agent_class.privileged_keys))
+    if read:
+        raise SavibenchError(f"agent {name!r} lists {read[0]!r} both as a training label (label_keys) and as an "
+                             "input it reads when acting (privileged_keys); labels are for training losses only.")
+    return labels
 
 
 def _derived_seed(*parts: int) -> int:
@@ -146,19 +165,15 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def _train_envs(task: str, episodes: int | None, keys: tuple[str, ...], sizes: list[int]) -> list[BatchedAudioNavEnv]:
-    """The train-split vector envs of the env groups, sharing one runtime (built in the env worker)."""
+def _train_envs(task: str, episodes: int | None, keys: tuple[str, ...], sizes: list[int], agent: str,
+                preset: str) -> list[BatchedAudioNavEnv]:
+    """The train-split vector envs of the env groups, sharing one runtime (built in the env worker); an agent
+    with an ``option_controller`` gets option envs driven by its controller."""
     runtime = TaskRuntime(task, split="train", episode_count=episodes)
-    return [BatchedAudioNavEnv(size, runtime=runtime, observation_keys=keys) for size in sizes]
-
-
-def _part(inputs: dict[str, torch.Tensor], envs: slice) -> dict[str, torch.Tensor]:
-    return {key: value[envs] for key, value in inputs.items()}
-
-
-def _joined(parts: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
-    """Per-group inputs, each (n_g, ...), joined along the env axis."""
-    return {key: torch.cat([part[key] for part in parts]) for key in parts[0]}
+    controller = getattr(get_plugin(agent).load(), "option_controller", None)
+    if controller is None:
+        return [BatchedAudioNavEnv(size, runtime=runtime, observation_keys=keys) for size in sizes]
+    return [OptionVectorEnv(controller(size, preset), size, runtime=runtime, observation_keys=keys) for size in sizes]
 
 
 class Trainer:
@@ -176,30 +191,30 @@ class Trainer:
     def __init__(self, config: TrainConfig, run_dir: str | Path, resume: bool = False,
                  workers: Workers | None = None):
         self.workers = workers or Workers()
-        self.run_dir = Path(run_dir)
+        self.run_dir = RunDirectory(run_dir)
         task = load_task(config.task)
         self.agent_class, self.observation_keys = trainable_agent(config.agent, task)
+        self.label_keys = tuple(getattr(self.agent_class, "label_keys", ()))
         self.task_name = task.name
-        saved_config, saved = self.workers.from_main(lambda: self._prepare_run_dir(config, resume))
+        wanted = {"agent": config.agent, "task": self.task_name, "preset": config.preset}
+        saved_config, saved = self.workers.from_main(
+            lambda: self.run_dir.open(wanted, self.workers.world_size, resume))
         if saved is not None:  # a resumed policy reads what it was built for (checkpoints before keys: the agent's)
             self.observation_keys = tuple(saved.get("observation_keys") or self.agent_class.observation_keys)
         if saved_config is not None:
             steps = config.steps if config.steps is not None else saved_config["steps"]
             config = dataclasses.replace(TrainConfig.from_dict(saved_config), steps=steps)
         self.config = config.resolved()
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(self.config.seed)
-            policy = self.agent_class.build_policy(self.config.preset, self.observation_keys)
-            self.policy = policy.to(self.config.device)
+        self.policy, self.stages = self._build_policy(saved)
         self.workers.broadcast_parameters(self.policy)
         sync = self.workers.average_gradients if self.workers.distributed else None
         self.ppo = PPO(self.policy, self.config.ppo, sync_gradients=sync)
         self._policy_can_stop = self.policy.can_stop
         self._perfect_stopping = bool(getattr(self.agent_class, "perfect_stopping", False))
+        self._options = getattr(self.agent_class, "option_controller", None) is not None
+        self.input_keys = (*self.observation_keys, *getattr(self.agent_class, "option_feature_keys", ()))
         self.env: EnvGroups | None = None
-        if self.config.stop_warmup and self._perfect_stopping:
-            raise SavibenchError(f"--stop-warmup does nothing for agent {self.config.agent!r}: it trains with perfect "
-                                 "stopping throughout; leave the option out.")
+        self._check_overrides()
         rank = self.workers.rank
         self.rng = np.random.default_rng([self.config.seed, rank, 2])
         self.sampler = torch.Generator(self.config.device).manual_seed(_derived_seed(self.config.seed, rank, 1))
@@ -209,49 +224,43 @@ class Trainer:
         if saved is not None:
             self._restore(saved)
         elif saved_config is None and self.workers.is_main:
-            atomic_write_bytes(self.run_dir / RUN_FILE, json.dumps(self._run_header(), indent=1).encode())
+            self.run_dir.write_header(self._run_header())
         self._val_runtime: TaskRuntime | None = None
+
+    def _build_policy(self, saved: dict | None) -> tuple[torch.nn.Module, list[dict]]:
+        """The fresh policy (seeded), started from ``init_from`` on a new run, its ``freeze`` parts frozen; and
+        the stages behind it."""
+        config = self.config
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(config.seed)
+            policy = self.agent_class.build_policy(config.preset, self.observation_keys)
+        stages: list[dict] = list(saved.get("stages") or []) if saved is not None else []
+        if config.init_from and saved is None:
+            payload = init_policy(policy, config.init_from, config.agent, config.preset, config.reinit)
+            stages = stage_record(config.init_from, payload, config.freeze, config.reinit)
+        elif config.reinit and not config.init_from:
+            raise SavibenchError("--reinit only applies with --init-from (a fresh run is all freshly initialised).")
+        freeze_parts(policy, config.freeze)
+        return policy.to(config.device), stages
+
+    def _check_overrides(self) -> None:
+        if self.config.stop_warmup and self._perfect_stopping:
+            raise SavibenchError(f"--stop-warmup does nothing for agent {self.config.agent!r}: it trains with perfect "
+                                 "stopping throughout; leave the option out.")
+        if self._options and (self.config.stop_warmup or self._perfect_stopping):
+            raise SavibenchError(f"agent {self.config.agent!r} acts through options, which neither perfect stopping "
+                                 "nor --stop-warmup can override step by step; leave them out.")
 
     # --- run directory ---------------------------------------------------------------------
     def _run_header(self) -> dict:
         return {"agent": self.config.agent, "agent_version": str(self.agent_class.version), "task": self.task_name,
                 "preset": self.config.preset, "world_size": self.workers.world_size,
-                "observation_keys": list(self.observation_keys), "config": self.config.to_dict()}
-
-    def _prepare_run_dir(self, config: TrainConfig, resume: bool) -> tuple[dict | None, dict | None]:
-        """Check ``run_dir`` can be written and, on resume, holds this run: its saved configuration and
-        latest checkpoint (each None when there is none yet). Rank 0 decides for every worker."""
-        try:
-            self.run_dir.mkdir(parents=True, exist_ok=True)
-            probe = self.run_dir / ".probe"
-            probe.write_bytes(b"")
-            probe.unlink()
-        except OSError as exc:
-            raise SavibenchError(f"cannot write to run directory {str(self.run_dir)!r} ({exc.strerror or exc}); "
-                                 "choose a writable --out.") from None
-        header_path = self.run_dir / RUN_FILE
-        if not header_path.exists():
-            return None, None
-        if not resume:
-            raise SavibenchError(f"{str(self.run_dir)!r} already holds a training run; pass --resume to continue it "
-                                 "or choose another --out.")
-        header = json.loads(header_path.read_text())
-        wanted = {"agent": config.agent, "task": self.task_name, "preset": config.preset}
-        if any(header.get(key) != value for key, value in wanted.items()):
-            raise SavibenchError(f"{str(self.run_dir)!r} holds a run of agent {header.get('agent')!r} on task "
-                                 f"{header.get('task')!r} (preset {header.get('preset')!r}), not {config.agent!r} on "
-                                 f"{self.task_name!r} ({config.preset!r}); resume with those or choose another --out.")
-        if header.get("world_size") != self.workers.world_size:
-            raise SavibenchError(f"{str(self.run_dir)!r} was trained with {header.get('world_size')} workers; resume "
-                                 f"it with torchrun --nproc_per_node={header.get('world_size')}.")
-        if not (self.run_dir / CHECKPOINT_NAME).exists():
-            return header["config"], None  # killed before its first checkpoint: start over
-        saved = checkpoints.load_checkpoint(self.run_dir / CHECKPOINT_NAME, agent=config.agent)
-        return saved["config"], saved
+                "observation_keys": list(self.observation_keys), "label_keys": list(self.label_keys),
+                "stages": self.stages, "config": self.config.to_dict()}
 
     def _restore(self, saved: dict) -> None:
         self.policy.load_state_dict(saved["policy"])
-        self.ppo.optimizer.load_state_dict(saved["optimizer"])
+        self.ppo.load_state_dict({"ppo": saved["optimizer"], "objectives": saved.get("objective_optimizers") or {}})
         state = saved["rng"][self.workers.rank]
         self.rng.bit_generator.state = state["numpy"]
         self.sampler.set_state(state["torch"])
@@ -259,15 +268,7 @@ class Trainer:
         self.wall_seconds = saved["wall_seconds"]
         self.best_val_spl = saved["best_val_spl"]
         if self.workers.is_main:
-            self._truncate_metrics()
-
-    def _truncate_metrics(self) -> None:
-        """Drop metric lines of updates after the checkpoint (written before a kill, then lost)."""
-        path = self.run_dir / METRICS_FILE
-        if path.exists():
-            kept = [line for line in path.read_text().splitlines()
-                    if line.strip() and json.loads(line)["update"] <= self.update]
-            atomic_write_bytes(path, "".join(f"{line}\n" for line in kept).encode())
+            self.run_dir.truncate_metrics(self.update)
 
     def checkpoint(self) -> dict:
         """A snapshot of everything a resume needs, as weights_only-loadable data (collective under DD-PPO)."""
@@ -275,12 +276,19 @@ class Trainer:
         return {"format": checkpoints.FORMAT, "format_version": checkpoints.FORMAT_VERSION, "agent": self.config.agent,
                 "agent_version": str(self.agent_class.version), "task": self.task_name, "preset": self.config.preset,
                 "config": self.config.to_dict(), "observation_keys": list(self.observation_keys),
+                "label_keys": list(self.label_keys), "stages": self.stages,
                 "update": self.update, "steps": self.steps,
                 "episodes": self.episodes, "wall_seconds": self.wall_seconds,
                 "world_size": self.workers.world_size,
                 "policy": {k: v.detach().cpu().clone() for k, v in self.policy.state_dict().items()},
-                "optimizer": copy.deepcopy(self.ppo.optimizer.state_dict()), "rng": rng,
+                **self._optimizer_states(), "rng": rng,
                 "best_val_spl": self.best_val_spl}
+
+    def _optimizer_states(self) -> dict:
+        """PPO's optimiser state under ``optimizer`` (as checkpoints always had it), the rollout objectives'
+        under ``objective_optimizers``."""
+        states = copy.deepcopy(self.ppo.state_dict())
+        return {"optimizer": states["ppo"], "objective_optimizers": states["objectives"]}
 
     # --- envs and rollouts -------------------------------------------------------------------
     def start_envs(self) -> None:
@@ -290,11 +298,13 @@ class Trainer:
             self.env.close()
         self.groups = group_slices(config.num_envs, ENV_GROUPS)
         self.env = EnvGroups(functools.partial(_train_envs, config.task, config.episodes, self.observation_keys,
-                                               [group.stop - group.start for group in self.groups]))
+                                               [group.stop - group.start for group in self.groups], config.agent,
+                                               config.preset))
         resets = [self.env.reset(g, self.env_seed(g)) for g in range(len(self.groups))]
-        self.hidden = self.policy.initial_state(config.num_envs)
-        self.storage = RolloutStorage(config.ppo.rollout_steps,
-                                      _joined([self._inputs(*reset) for reset in resets]), self.hidden)
+        self.state = self.policy.initial_state(config.num_envs)
+        first = [self._inputs(*reset) for reset in resets]
+        self.storage = RolloutStorage(config.ppo.rollout_steps, join_states([f[0] for f in first]), self.state,
+                                      join_states([f[1] for f in first]) if self.label_keys else None)
         self.returns = np.zeros(config.num_envs)
         self.on_view_point = np.concatenate([np.asarray(infos["privileged"]["on_view_point"], dtype=bool)
                                              for _, infos in resets])
@@ -303,25 +313,28 @@ class Trainer:
         """The seed env group ``group`` is reset with when the envs start (at this update, on this rank)."""
         return _derived_seed(self.config.seed, self.workers.rank, self.update, group)
 
-    def _inputs(self, observations: dict, infos: dict) -> dict[str, torch.Tensor]:
+    def _inputs(self, observations: dict, infos: dict) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        """The policy's prepared inputs and the training labels of one step's observations and infos."""
         privileged = {key: infos["privileged"][key] for key in self.agent_class.privileged_keys}
-        inputs = policy_inputs(observations, privileged, self.observation_keys,
-                               self.agent_class.privileged_keys)
-        return self.policy.prepare({key: value.to(self.config.device) for key, value in inputs.items()})
+        inputs = policy_inputs(observations, privileged, self.input_keys, self.agent_class.privileged_keys)
+        labels = fact_tensors(infos["privileged"], self.label_keys)
+        device = self.config.device
+        return (self.policy.prepare({key: value.to(device) for key, value in inputs.items()}),
+                {key: value.to(device) for key, value in labels.items()})
 
     def _act(self, group: int, inputs: dict[str, torch.Tensor], masks: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """Sample the actions of one group's envs, send them to the env worker; actions, log-probs, values."""
         envs = self.groups[group]
-        actions, log_probs, values, self.hidden[envs] = self.policy.act(inputs, self.hidden[envs], masks, self.sampler)
-        env_actions = actions.cpu().numpy()
-        if self._perfect_stopping or self.stop_warmup_active:
-            env_actions = np.where(self.on_view_point[envs], STOP, env_actions)
+        actions, log_probs, values, state = self.policy.act(inputs, select_envs(self.state, envs), masks, self.sampler)
+        assign_envs(self.state, envs, state)
+        env_actions = stop_on_view_points(actions.cpu().numpy(), self.on_view_point[envs],
+                                          self._perfect_stopping or self.stop_warmup_active)
         self.env.step_async(group, env_actions)
         return actions, log_probs, values
 
-    def _received(self, group: int, ended: list[dict]) -> tuple[dict[str, torch.Tensor], torch.Tensor, np.ndarray]:
-        """Collect one group's step from the env worker: its next inputs, masks and rewards; ended episodes'
-        metrics are appended to ``ended``."""
+    def _received(self, group: int, ended: list[dict]) -> tuple:
+        """Collect one group's step from the env worker: its next inputs, labels, masks and rewards; ended
+        episodes' metrics are appended to ``ended`` and the env steps taken are counted."""
         envs = self.groups[group]
         observations, rewards, terminated, truncated, infos = self.env.step_wait(group)
         done = terminated | truncated
@@ -332,13 +345,15 @@ class Trainer:
             ended.append({**{m: float(metrics[m][i]) for m in EPISODE_METRICS}, "reward": float(returns[i])})
             returns[i] = 0.0
         self.on_view_point[envs] = np.asarray(infos["privileged"]["on_view_point"], dtype=bool)
+        self.collected += int(np.sum(infos["env_steps"])) if "env_steps" in infos else len(rewards)
         masks = torch.as_tensor(~done, dtype=torch.float32, device=self.config.device)
-        return self._inputs(observations, infos), masks, rewards
+        return (*self._inputs(observations, infos), masks, rewards)
 
     def collect_rollout(self, timing: dict | None = None) -> list[dict]:
         """Fill the rollout storage (ending early if preempted) and compute its returns; the metrics of the
         episodes that ended in it. ``timing`` accumulates ``act_seconds`` (policy and bookkeeping),
-        ``env_seconds`` (waiting for the env worker) and ``env_busy_seconds`` (the worker's own time).
+        ``env_seconds`` (waiting for the env worker) and ``env_busy_seconds`` (the worker's own time);
+        ``collected`` counts the env steps taken.
 
         The env groups are pipelined: while the worker steps one group, the policy acts on the next
         group's newest inputs, so the policy and the env overlap and every action is on-policy."""
@@ -346,6 +361,7 @@ class Trainer:
         for name in ("env_seconds", "act_seconds", "env_busy_seconds"):
             timing.setdefault(name, 0.0)
         storage, ended = self.storage, []
+        self.collected = 0
         started = time.perf_counter()
         threads = torch.get_num_threads()
         torch.set_num_threads(max(1, threads - 1))  # one core is the env worker's during the rollout
@@ -358,7 +374,7 @@ class Trainer:
         timing["act_seconds"] += time.perf_counter() - started - waited
         timing["env_busy_seconds"] += self.env.busy_seconds()
         inputs, masks = storage.current()
-        storage.compute_returns(self.policy.value(inputs, self.hidden, masks), self.config.ppo.gamma,
+        storage.compute_returns(self.policy.value(inputs, self.state, masks), self.config.ppo.gamma,
                                 self.config.ppo.gae_lambda)
         return ended
 
@@ -366,7 +382,7 @@ class Trainer:
         """The pipelined steps of one rollout (see :meth:`collect_rollout`); seconds spent waiting for the env."""
         storage, device, waited = self.storage, self.config.device, 0.0
         inputs, masks = storage.current()
-        acted = [self._act(g, _part(inputs, envs), masks[envs]) for g, envs in enumerate(self.groups)]
+        acted = [self._act(g, select_envs(inputs, envs), masks[envs]) for g, envs in enumerate(self.groups)]
         for step in range(storage.num_steps):
             more = step + 1 < storage.num_steps and not self.workers.should_preempt(
                 self.update, step + 1, storage.num_steps)
@@ -376,12 +392,12 @@ class Trainer:
                 received.append(self._received(group, ended))
                 waited += time.perf_counter() - wait_start
                 if more:
-                    following.append(self._act(group, *received[-1][:2]))
+                    following.append(self._act(group, received[-1][0], received[-1][2]))
             actions, log_probs, values = (torch.cat(part) for part in zip(*acted, strict=True))
-            next_inputs = _joined([r[0] for r in received])
             storage.insert(actions, log_probs, values,
-                           torch.as_tensor(np.concatenate([r[2] for r in received]), device=device),
-                           next_inputs, torch.cat([r[1] for r in received]))
+                           torch.as_tensor(np.concatenate([r[3] for r in received]), device=device),
+                           join_states([r[0] for r in received]), torch.cat([r[2] for r in received]),
+                           join_states([r[1] for r in received]) if self.label_keys else None)
             acted = following
             if not more:
                 break
@@ -399,12 +415,12 @@ class Trainer:
         started = time.perf_counter()
         timing = {"env_seconds": 0.0, "act_seconds": 0.0, "env_busy_seconds": 0.0}
         ended = self.collect_rollout(timing)
-        collected = self.storage.steps * self.storage.num_envs
+        collected, decisions = self.collected, self.storage.steps * self.storage.num_envs
         update_start = time.perf_counter()
         losses = self.ppo.update(self.storage, self.rng)
         timing["update_seconds"] = time.perf_counter() - update_start
-        self.storage.next_rollout(self.hidden)
-        per_worker = self.workers.gather({"steps": collected, "ended": ended})
+        self.storage.next_rollout(self.state)
+        per_worker = self.workers.gather({"steps": collected, "decisions": decisions, "ended": ended})
         steps = sum(part["steps"] for part in per_worker)
         ended = [episode for part in per_worker for episode in part["ended"]]
         elapsed = time.perf_counter() - started
@@ -417,6 +433,11 @@ class Trainer:
                   "update_episodes": len(ended), "stop_warmup": warming, **losses,
                   **{name: _mean([e[name] for e in ended]) for name in (*EPISODE_METRICS, "reward")},
                   **{name: round(seconds, 4) for name, seconds in timing.items()}}
+        auxiliary = sorted(set(losses) - set(LOSS_NAMES))
+        if auxiliary:
+            record["auxiliary_losses"] = auxiliary
+        if self._options:
+            record["decisions"] = sum(part["decisions"] for part in per_worker)
         return record
 
     # --- validation ----------------------------------------------------------------------------
@@ -443,16 +464,10 @@ class Trainer:
                 **{f"val_{name}": _mean([r[name] for r in records]) for name in EPISODE_METRICS}}
 
     # --- the loop ------------------------------------------------------------------------------
-    def _write(self, record: dict) -> None:
-        with open(self.run_dir / METRICS_FILE, "a") as metrics:
-            metrics.write(json.dumps(record) + "\n")
-
     def _save(self, best: bool = False) -> None:
         payload = self.checkpoint()
         if self.workers.is_main:
-            checkpoints.save_checkpoint(self.run_dir / CHECKPOINT_NAME, payload)
-            if best:
-                checkpoints.save_checkpoint(self.run_dir / BEST_NAME, payload)
+            self.run_dir.save(payload, best)
 
     def run(self, on_record: Callable[[dict], None] | None = None) -> dict:
         """Train until ``config.steps``; ``on_record`` gets every train and val record. The last train record."""
@@ -475,7 +490,7 @@ class Trainer:
                     self.best_val_spl = spl if best else self.best_val_spl
                 for each in records:
                     if self.workers.is_main:
-                        self._write(each)
+                        self.run_dir.append(each)
                     if on_record is not None:
                         on_record(each)
                 if self.update % config.checkpoint_every == 0 or last or best:
