@@ -38,8 +38,9 @@ def test_cue_statistics_put_the_louder_ear_on_the_side_the_oracle_turns_to(tmp_p
 
 
 def test_imitation_fits_the_oracle_on_a_fixed_rollout_and_reports_val_figures():
-    run = _Imitation("chen", "unheard", "cpu", num_envs=2, split="train", episodes=1, seed=0)
-    rollout = run.rollout(32, mix=0.5)
+    run = _Imitation("chen", "unheard", "cpu", num_envs=2, split="train", episodes=1, seed=0, rollout_steps=32)
+    rollout = run.rollout(mix=0.5)
+    run.close()
     assert rollout["masks"][0].eq(0).all() and rollout["learn"].all()  # chen STOPs itself: every step is learnt
     optimizer = torch.optim.Adam(run.policy.parameters(), lr=1e-3)
     before = imitation_loss(run.policy, rollout).item()

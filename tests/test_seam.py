@@ -22,6 +22,7 @@ from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.errors import SavibenchError
 from savibench.evaluate import run_episodes
 from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT
+from savibench.train import collector as collector_module
 from savibench.train import trainer as trainer_module
 from savibench.train.memory import empty_memory, memory_windows
 from savibench.train.options import OptionVectorEnv
@@ -172,8 +173,9 @@ def toy_plugins(monkeypatch):
     """Register the toy agents for the trainer (the env worker is forked, so it sees them too)."""
     real = trainer_module.get_plugin
     toys = {agent.name: agent for agent in (LabelledChen, PeekingChen)}
-    monkeypatch.setattr(trainer_module, "get_plugin",
-                        lambda name: SimpleNamespace(load=lambda: toys[name]) if name in toys else real(name))
+    for module in (trainer_module, collector_module):
+        monkeypatch.setattr(module, "get_plugin",
+                            lambda name: SimpleNamespace(load=lambda: toys[name]) if name in toys else real(name))
 
 
 def test_labels_train_the_auxiliary_loss_and_never_reach_the_policy(toy_plugins, tmp_path):

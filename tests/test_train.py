@@ -276,7 +276,7 @@ def test_stop_warmup_masks_the_policys_stop_and_the_trainer_stops_on_view_points
     assert [r["stop_warmup"] for r in records] == [True, True, False] and trainer.policy.can_stop
     trainer.steps = 0  # back in the warm-up: where the view-point flag is set, the trainer STOPs
     trainer.train_update()
-    trainer.on_view_point[:] = True
+    trainer.collector.on_view_point[:] = True
     ended = trainer.collect_rollout()
     trainer.env.close()
     assert len(ended) >= 2 and bool((trainer.storage.actions[0] != STOP).all())

@@ -22,12 +22,11 @@ import torch
 from torch import nn
 
 from savibench.envs.runtime import TaskRuntime
-from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.errors import SavibenchError
 from savibench.evaluate import run_episodes
-from savibench.planning import TURN_LEFT, stop_on_view_points
+from savibench.planning import TURN_LEFT
 from savibench.tasks import load_task
-from savibench.train.policy import policy_inputs
+from savibench.train.collector import EnvSpec, RolloutCollector
 from savibench.train.trainer import CPU_PPO, trainable_agent
 
 EPOCHS = 2  # passes over each rollout
@@ -35,59 +34,60 @@ MAX_GRAD_NORM = 1.0
 
 
 class _Imitation:
-    """The envs, the policy and the rollout state of one imitation run.
+    """The policy, its rollout collector and the oracle mixing of one imitation run.
 
     The policy is built for the observations the trainer would give it on ``task`` (the agent's
-    ``observation_keys_for``) and reads its declared privileged facts; an agent evaluated with
-    perfect stopping is stopped on goal view points, and those forced steps are left out of the loss
-    (``rollout``'s ``learn`` mask), as its policy has no STOP to learn.
+    ``observation_keys_for``) and reads its declared privileged facts. Rollouts come from the trainer's
+    collector (:class:`~savibench.train.collector.RolloutCollector`), storing the oracle's action, the
+    sounding flag and the view-point flag as labels; its behaviour hook sends the oracle's action to the env,
+    or with probability ``mix`` the policy's own. An agent evaluated with perfect stopping is stopped on goal
+    view points, and those forced steps are left out of the loss (``rollout``'s ``learn`` mask), as its policy
+    has no STOP to learn.
     """
 
+    LABELS = ("oracle_action", "sound_on", "on_view_point")
+
     def __init__(self, agent: str, task: str, preset: str, num_envs: int, split: str, episodes: int | None,
-                 seed: int):
+                 seed: int, rollout_steps: int):
         spec = load_task(task)
         self.agent_class, self.keys = trainable_agent(agent, spec)  # before the runtime builds any episodes
-        runtime = TaskRuntime(spec, split=split, episode_count=episodes)
-        self.privileged_keys = tuple(self.agent_class.privileged_keys)
         self.perfect_stopping = bool(getattr(self.agent_class, "perfect_stopping", False))
         torch.manual_seed(seed)
         self.policy = self.agent_class.build_policy(preset, self.keys)
-        self.env = BatchedAudioNavEnv(num_envs, runtime=runtime, observation_keys=self.keys)
-        self.observations, self.infos = self.env.reset(seed=seed)
-        self.state = self.policy.initial_state(num_envs)
-        self.masks = torch.zeros(num_envs)
         self.rng = np.random.default_rng(seed)
-        self.sampler = torch.Generator().manual_seed(seed)
+        self.mix = 0.0
+        envs = EnvSpec(task, split, episodes, agent, preset, self.keys, num_envs)
+        self.collector = RolloutCollector(self.policy, envs, rollout_steps, self.agent_class,
+                                          sampler=torch.Generator().manual_seed(seed), behaviour=self._behaviour)
+        self.collector.start([seed, seed + 1], extra_labels=self.LABELS)
 
-    def rollout(self, steps: int, mix: float) -> dict:
-        """``steps`` steps, as ``inputs`` (T, N, ...), ``start`` state (N, H), ``masks`` (T, N), oracle
-        ``labels`` (T, N), ``learn`` (T, N, False where perfect stopping forced the STOP) and
-        ``agreement``: per step, (policy's most likely action, oracle action, target sounding) arrays."""
-        start = {key: value.clone() for key, value in self.state.items()}
-        inputs: dict[str, list] = {}
-        masks, labels, learn, agreement = [], [], [], []
-        for _ in range(steps):
-            facts = self.infos["privileged"]
-            current = self.policy.prepare(policy_inputs(self.observations, facts, self.keys, self.privileged_keys))
-            for key, value in current.items():
-                inputs.setdefault(key, []).append(value)
-            oracle = np.asarray(facts["oracle_action"])
-            forced = (np.asarray(facts["on_view_point"], dtype=bool) if self.perfect_stopping
-                      else np.zeros(len(oracle), dtype=bool))
-            masks.append(self.masks)
-            labels.append(torch.as_tensor(oracle))
-            learn.append(torch.as_tensor(~forced))
-            with torch.no_grad():
-                logits, _, self.state, _ = self.policy.step(current, self.state, self.masks)
-            own = torch.multinomial(torch.softmax(logits, -1), 1, generator=self.sampler).squeeze(1).numpy()
-            agreement.append((logits.argmax(-1).numpy()[~forced], oracle[~forced],
-                              np.asarray(facts["sound_on"], dtype=bool)[~forced]))
-            actions = stop_on_view_points(np.where(self.rng.random(len(oracle)) < mix, own, oracle), forced)
-            self.observations, _, terminated, truncated, self.infos = self.env.step(actions)
-            self.masks = torch.as_tensor(~(terminated | truncated), dtype=torch.float32)
-        return {"inputs": {key: torch.stack(value) for key, value in inputs.items()}, "start": start,
-                "masks": torch.stack(masks), "labels": torch.stack(labels), "learn": torch.stack(learn),
-                "agreement": agreement}
+    def _behaviour(self, own: np.ndarray, labels: dict[str, np.ndarray]) -> np.ndarray:
+        oracle = labels["oracle_action"]
+        return np.where(self.rng.random(len(oracle)) < self.mix, own, oracle)
+
+    def rollout(self, mix: float) -> dict:
+        """One rollout, as ``inputs`` (T, N, ...), ``start`` state, ``masks`` (T, N), oracle ``labels`` (T, N),
+        ``learn`` (T, N, False where perfect stopping forced the STOP) and ``agreement``: per step, (policy's
+        most likely action, oracle action, target sounding) arrays over the learnt steps."""
+        self.mix = mix
+        with torch.no_grad():
+            self.collector.collect()
+        storage = self.collector.storage
+        steps = storage.steps
+        labels = {key: value[:steps] for key, value in storage.labels.items()}
+        forced = labels["on_view_point"].bool() & self.perfect_stopping
+        rollout = {"inputs": {key: value[:steps].clone() for key, value in storage.inputs.items()},
+                   "start": {key: value.clone() for key, value in storage.initial_state.items()},
+                   "masks": storage.masks[:steps].clone(), "labels": labels["oracle_action"].long(), "learn": ~forced}
+        with torch.no_grad():  # the same parameters as while acting, so the same most likely actions
+            predicted = self.policy(rollout["inputs"], rollout["start"], rollout["masks"]).logits.argmax(-1)
+        rollout["agreement"] = [(predicted[t][~forced[t]].numpy(), rollout["labels"][t][~forced[t]].numpy(),
+                                 labels["sound_on"][t][~forced[t]].bool().numpy()) for t in range(steps)]
+        storage.next_rollout(self.collector.state)
+        return rollout
+
+    def close(self) -> None:
+        self.collector.close()
 
 
 def imitation_loss(policy: nn.Module, rollout: dict) -> torch.Tensor:
@@ -122,13 +122,13 @@ def run_imitation_bench(agent: str = "chen", task: str = "unheard", preset: str 
         raise SavibenchError(f"imitation needs steps, envs, val episodes and ramp of at least 1 and mix in [0, 1]; "
                              f"got steps {steps}, envs {num_envs}, val episodes {val_episodes}, ramp {ramp}, "
                              f"mix {mix}.")
-    run = _Imitation(agent, task, preset, num_envs, "train", episodes, seed)
-    optimizer = torch.optim.Adam(run.policy.parameters(), lr=CPU_PPO.lr, eps=CPU_PPO.adam_eps)
     rollout_steps = CPU_PPO.rollout_steps
+    run = _Imitation(agent, task, preset, num_envs, "train", episodes, seed, rollout_steps)
+    optimizer = torch.optim.Adam(run.policy.parameters(), lr=CPU_PPO.lr, eps=CPU_PPO.adam_eps)
     updates = max(1, steps // (rollout_steps * num_envs))
     losses = []
     for update in range(1, updates + 1):
-        rollout = run.rollout(rollout_steps, mix * min(1.0, update / ramp))
+        rollout = run.rollout(mix * min(1.0, update / ramp))
         for _ in range(EPOCHS):
             loss = imitation_loss(run.policy, rollout)
             optimizer.zero_grad()
@@ -136,15 +136,15 @@ def run_imitation_bench(agent: str = "chen", task: str = "unheard", preset: str 
             nn.utils.clip_grad_norm_(run.policy.parameters(), MAX_GRAD_NORM)
             optimizer.step()
         losses.append(float(loss.detach()))
-    run.env.close()
+    run.close()
     trained_steps = updates * rollout_steps * num_envs
-    val = _Imitation(agent, task, preset, num_envs, "val", val_episodes, seed + 1)
+    val = _Imitation(agent, task, preset, num_envs, "val", val_episodes, seed + 1, rollout_steps * 4)
     val.policy.load_state_dict(run.policy.state_dict())
-    agreement = _agreement(val.rollout(rollout_steps * 4, mix)["agreement"])
-    val.env.close()
+    agreement = _agreement(val.rollout(mix)["agreement"])
+    val.close()
     records: list[dict] = []
     learner = run.agent_class.from_policy(run.policy, training_steps=trained_steps, observation_keys=run.keys)
-    runtime = val.env.runtime  # its scenes are loaded already
+    runtime = TaskRuntime(task, split="val", episode_count=val_episodes)
     run_episodes(learner, runtime, runtime.episodes, seed, run.perfect_stopping, num_envs, records.append)
     return {"agent": agent, "task": task, "preset": preset, "steps": trained_steps, "updates": updates,
             "mix": mix, "reached_mix": mix * min(1.0, updates / ramp), "perfect_stopping": run.perfect_stopping,

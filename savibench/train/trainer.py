@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import functools
 import math
 import time
 from collections.abc import Callable
@@ -34,24 +33,18 @@ import numpy as np
 import torch
 
 from savibench.agents import get_plugin
-from savibench.envs.pipeline import EnvGroups, group_slices
+from savibench.envs.pipeline import EnvGroups
 from savibench.envs.runtime import TaskRuntime
-from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.errors import SavibenchError, unknown
 from savibench.evaluate import run_episodes
-from savibench.planning import stop_on_view_points
 from savibench.tasks import Task, load_task
 from savibench.train import checkpoint as checkpoints
+from savibench.train.collector import ENV_GROUPS, EPISODE_METRICS, EnvSpec, RolloutCollector
 from savibench.train.distributed import Workers
-from savibench.train.options import OptionVectorEnv
-from savibench.train.policy import assign_envs, fact_tensors, join_states, policy_inputs, select_envs
 from savibench.train.ppo import LOSS_NAMES, PPO, PPOConfig
 from savibench.train.rollout import RolloutStorage
 from savibench.train.run_dir import RunDirectory
 from savibench.train.stages import freeze_parts, init_policy, stage_record
-
-EPISODE_METRICS = ("success", "spl", "sna", "dtg", "sws")
-ENV_GROUPS = 2  # env groups the rollout alternates between, so the policy and the env overlap
 
 
 @dataclass(frozen=True)
@@ -165,17 +158,6 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def _train_envs(task: str, episodes: int | None, keys: tuple[str, ...], sizes: list[int], agent: str,
-                preset: str) -> list[BatchedAudioNavEnv]:
-    """The train-split vector envs of the env groups, sharing one runtime (built in the env worker); an agent
-    with an ``option_controller`` gets option envs driven by its controller."""
-    runtime = TaskRuntime(task, split="train", episode_count=episodes)
-    controller = getattr(get_plugin(agent).load(), "option_controller", None)
-    if controller is None:
-        return [BatchedAudioNavEnv(size, runtime=runtime, observation_keys=keys) for size in sizes]
-    return [OptionVectorEnv(controller(size, preset), size, runtime=runtime, observation_keys=keys) for size in sizes]
-
-
 class Trainer:
     """One training run in ``run_dir`` (see the module docstring).
 
@@ -212,12 +194,15 @@ class Trainer:
         self._policy_can_stop = self.policy.can_stop
         self._perfect_stopping = bool(getattr(self.agent_class, "perfect_stopping", False))
         self._options = getattr(self.agent_class, "option_controller", None) is not None
-        self.input_keys = (*self.observation_keys, *getattr(self.agent_class, "option_feature_keys", ()))
-        self.env: EnvGroups | None = None
         self._check_overrides()
         rank = self.workers.rank
         self.rng = np.random.default_rng([self.config.seed, rank, 2])
         self.sampler = torch.Generator(self.config.device).manual_seed(_derived_seed(self.config.seed, rank, 1))
+        config = self.config
+        spec = EnvSpec(config.task, "train", config.episodes, config.agent, config.preset, self.observation_keys,
+                       config.num_envs)
+        self.collector = RolloutCollector(self.policy, spec, config.ppo.rollout_steps, self.agent_class,
+                                          config.device, self.sampler, self.workers)
         self.update = self.steps = self.episodes = 0
         self.wall_seconds = 0.0
         self.best_val_spl = math.nan
@@ -293,115 +278,32 @@ class Trainer:
     # --- envs and rollouts -------------------------------------------------------------------
     def start_envs(self) -> None:
         """Build the train-split envs and start their episodes (``run`` does it; call it before ``train_update``)."""
-        config = self.config
-        if self.env is not None:
-            self.env.close()
-        self.groups = group_slices(config.num_envs, ENV_GROUPS)
-        self.env = EnvGroups(functools.partial(_train_envs, config.task, config.episodes, self.observation_keys,
-                                               [group.stop - group.start for group in self.groups], config.agent,
-                                               config.preset))
-        resets = [self.env.reset(g, self.env_seed(g)) for g in range(len(self.groups))]
-        self.state = self.policy.initial_state(config.num_envs)
-        first = [self._inputs(*reset) for reset in resets]
-        self.storage = RolloutStorage(config.ppo.rollout_steps, join_states([f[0] for f in first]), self.state,
-                                      join_states([f[1] for f in first]) if self.label_keys else None)
-        self.returns = np.zeros(config.num_envs)
-        self.on_view_point = np.concatenate([np.asarray(infos["privileged"]["on_view_point"], dtype=bool)
-                                             for _, infos in resets])
+        self.collector.start([self.env_seed(g) for g in range(ENV_GROUPS)])
+
+    @property
+    def storage(self) -> RolloutStorage:
+        return self.collector.storage
+
+    @property
+    def groups(self) -> list[slice]:
+        return self.collector.groups
+
+    @property
+    def env(self) -> EnvGroups | None:
+        return self.collector.env
 
     def env_seed(self, group: int) -> int:
         """The seed env group ``group`` is reset with when the envs start (at this update, on this rank)."""
         return _derived_seed(self.config.seed, self.workers.rank, self.update, group)
 
-    def _inputs(self, observations: dict, infos: dict) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
-        """The policy's prepared inputs and the training labels of one step's observations and infos."""
-        privileged = {key: infos["privileged"][key] for key in self.agent_class.privileged_keys}
-        inputs = policy_inputs(observations, privileged, self.input_keys, self.agent_class.privileged_keys)
-        labels = fact_tensors(infos["privileged"], self.label_keys)
-        device = self.config.device
-        return (self.policy.prepare({key: value.to(device) for key, value in inputs.items()}),
-                {key: value.to(device) for key, value in labels.items()})
-
-    def _act(self, group: int, inputs: dict[str, torch.Tensor], masks: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """Sample the actions of one group's envs, send them to the env worker; actions, log-probs, values."""
-        envs = self.groups[group]
-        actions, log_probs, values, state = self.policy.act(inputs, select_envs(self.state, envs), masks, self.sampler)
-        assign_envs(self.state, envs, state)
-        env_actions = stop_on_view_points(actions.cpu().numpy(), self.on_view_point[envs],
-                                          self._perfect_stopping or self.stop_warmup_active)
-        self.env.step_async(group, env_actions)
-        return actions, log_probs, values
-
-    def _received(self, group: int, ended: list[dict]) -> tuple:
-        """Collect one group's step from the env worker: its next inputs, labels, masks and rewards; ended
-        episodes' metrics are appended to ``ended`` and the env steps taken are counted."""
-        envs = self.groups[group]
-        observations, rewards, terminated, truncated, infos = self.env.step_wait(group)
-        done = terminated | truncated
-        returns = self.returns[envs]
-        returns += rewards
-        for i in np.nonzero(done)[0]:
-            metrics = infos["final_info"]["metrics"]
-            ended.append({**{m: float(metrics[m][i]) for m in EPISODE_METRICS}, "reward": float(returns[i])})
-            returns[i] = 0.0
-        self.on_view_point[envs] = np.asarray(infos["privileged"]["on_view_point"], dtype=bool)
-        self.collected += int(np.sum(infos["env_steps"])) if "env_steps" in infos else len(rewards)
-        masks = torch.as_tensor(~done, dtype=torch.float32, device=self.config.device)
-        return (*self._inputs(observations, infos), masks, rewards)
-
     def collect_rollout(self, timing: dict | None = None) -> list[dict]:
-        """Fill the rollout storage (ending early if preempted) and compute its returns; the metrics of the
-        episodes that ended in it. ``timing`` accumulates ``act_seconds`` (policy and bookkeeping),
-        ``env_seconds`` (waiting for the env worker) and ``env_busy_seconds`` (the worker's own time);
-        ``collected`` counts the env steps taken.
-
-        The env groups are pipelined: while the worker steps one group, the policy acts on the next
-        group's newest inputs, so the policy and the env overlap and every action is on-policy."""
-        timing = timing if timing is not None else {}
-        for name in ("env_seconds", "act_seconds", "env_busy_seconds"):
-            timing.setdefault(name, 0.0)
-        storage, ended = self.storage, []
-        self.collected = 0
-        started = time.perf_counter()
-        threads = torch.get_num_threads()
-        torch.set_num_threads(max(1, threads - 1))  # one core is the env worker's during the rollout
-        try:
-            waited = self._fill_storage(ended)
-        finally:
-            torch.set_num_threads(threads)
-        self.workers.finish_rollout(self.update)
-        timing["env_seconds"] += waited
-        timing["act_seconds"] += time.perf_counter() - started - waited
-        timing["env_busy_seconds"] += self.env.busy_seconds()
-        inputs, masks = storage.current()
-        storage.compute_returns(self.policy.value(inputs, self.state, masks), self.config.ppo.gamma,
-                                self.config.ppo.gae_lambda)
+        """Fill the rollout storage (:class:`~savibench.train.collector.RolloutCollector`) and compute its
+        returns; the metrics of the episodes that ended in it."""
+        ended = self.collector.collect(self.update, self._perfect_stopping or self.stop_warmup_active, timing)
+        inputs, masks = self.storage.current()
+        self.storage.compute_returns(self.policy.value(inputs, self.collector.state, masks), self.config.ppo.gamma,
+                                     self.config.ppo.gae_lambda)
         return ended
-
-    def _fill_storage(self, ended: list[dict]) -> float:
-        """The pipelined steps of one rollout (see :meth:`collect_rollout`); seconds spent waiting for the env."""
-        storage, device, waited = self.storage, self.config.device, 0.0
-        inputs, masks = storage.current()
-        acted = [self._act(g, select_envs(inputs, envs), masks[envs]) for g, envs in enumerate(self.groups)]
-        for step in range(storage.num_steps):
-            more = step + 1 < storage.num_steps and not self.workers.should_preempt(
-                self.update, step + 1, storage.num_steps)
-            received, following = [], []
-            for group in range(len(self.groups)):
-                wait_start = time.perf_counter()
-                received.append(self._received(group, ended))
-                waited += time.perf_counter() - wait_start
-                if more:
-                    following.append(self._act(group, received[-1][0], received[-1][2]))
-            actions, log_probs, values = (torch.cat(part) for part in zip(*acted, strict=True))
-            storage.insert(actions, log_probs, values,
-                           torch.as_tensor(np.concatenate([r[3] for r in received]), device=device),
-                           join_states([r[0] for r in received]), torch.cat([r[2] for r in received]),
-                           join_states([r[1] for r in received]) if self.label_keys else None)
-            acted = following
-            if not more:
-                break
-        return waited
 
     @property
     def stop_warmup_active(self) -> bool:
@@ -415,11 +317,11 @@ class Trainer:
         started = time.perf_counter()
         timing = {"env_seconds": 0.0, "act_seconds": 0.0, "env_busy_seconds": 0.0}
         ended = self.collect_rollout(timing)
-        collected, decisions = self.collected, self.storage.steps * self.storage.num_envs
+        collected, decisions = self.collector.collected, self.storage.steps * self.storage.num_envs
         update_start = time.perf_counter()
         losses = self.ppo.update(self.storage, self.rng)
         timing["update_seconds"] = time.perf_counter() - update_start
-        self.storage.next_rollout(self.state)
+        self.storage.next_rollout(self.collector.state)
         per_worker = self.workers.gather({"steps": collected, "decisions": decisions, "ended": ended})
         steps = sum(part["steps"] for part in per_worker)
         ended = [episode for part in per_worker for episode in part["ended"]]
@@ -496,5 +398,5 @@ class Trainer:
                 if self.update % config.checkpoint_every == 0 or last or best:
                     self._save(best)
         finally:
-            self.env.close()
+            self.collector.close()
         return record
