@@ -26,7 +26,7 @@ from savibench.train import collector as collector_module
 from savibench.train import trainer as trainer_module
 from savibench.train.memory import empty_memory, memory_windows
 from savibench.train.options import OptionVectorEnv
-from savibench.train.policy import ActorCritic, PolicyOutput, RecurrentActorCritic
+from savibench.train.policy import ActorCritic, PolicyOutput, RecurrentActorCritic, RolloutObjective
 from savibench.train.ppo import PPO, PPOConfig
 from savibench.train.rollout import RolloutStorage
 from savibench.train.trainer import Trainer
@@ -168,11 +168,37 @@ class PeekingChen(LabelledChen):
     privileged_keys = ("goal_vector",)
 
 
+class ObjectivePolicy(GoalHeadPolicy):
+    """The goal head trained on each rollout by its own optimiser (as SAVi's on-policy location predictor)."""
+
+    def auxiliary_losses(self, output, batch) -> dict:
+        return {}
+
+    def parameter_groups(self, lr: float) -> list[dict]:
+        head = set(self.goal_head.parameters())
+        return [{"params": [p for p in self.parameters() if p not in head], "lr": lr}]
+
+    def rollout_objectives(self) -> list[RolloutObjective]:
+        def goal_mse(policy, batch):
+            return ((policy(batch.inputs, batch.state, batch.masks).aux["goal"] - batch.labels["goal_vector"]) ** 2
+                    ).mean()
+
+        return [RolloutObjective("goal_mse", list(self.goal_head.parameters()), goal_mse, lr=1e-2, epochs=3)]
+
+
+class ObjectiveChen(LabelledChen):
+    name = "objective-chen"
+
+    @classmethod
+    def build_policy(cls, preset, observation_keys=None):
+        return ObjectivePolicy(ChenAgent.build_policy(preset, observation_keys))
+
+
 @pytest.fixture
 def toy_plugins(monkeypatch):
     """Register the toy agents for the trainer (the env worker is forked, so it sees them too)."""
     real = trainer_module.get_plugin
-    toys = {agent.name: agent for agent in (LabelledChen, PeekingChen)}
+    toys = {agent.name: agent for agent in (LabelledChen, PeekingChen, ObjectiveChen)}
     for module in (trainer_module, collector_module):
         monkeypatch.setattr(module, "get_plugin",
                             lambda name: SimpleNamespace(load=lambda: toys[name]) if name in toys else real(name))
@@ -235,6 +261,32 @@ def test_an_agent_reading_its_label_when_acting_is_refused_and_one_without_it_ev
         run_episodes(peeking, runtime, runtime.episodes, 0, False, 1, records.append)
 
 
+def test_a_rollout_objective_trains_its_part_with_its_own_optimiser_and_resumes(toy_plugins, tmp_path):
+    trainer = Trainer(small_config("objective-chen", updates=2), tmp_path)
+    head = {name: value.clone() for name, value in trainer.policy.goal_head.state_dict().items()}
+    trainer.run()
+    records = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert all(np.isfinite(r["goal_mse"]) for r in records)
+    assert not any(torch.equal(value, trainer.policy.goal_head.state_dict()[name]) for name, value in head.items())
+    ppo_parameters = {id(p) for group in trainer.ppo.optimizer.param_groups for p in group["params"]}
+    assert not ppo_parameters & {id(p) for p in trainer.policy.goal_head.parameters()}
+    trainer.start_envs()
+    trainer.collect_rollout()
+    trainer.env.close()
+    objective = trainer.ppo.objectives[0]
+    (batch,) = trainer.storage.minibatches(1, np.random.default_rng(0))
+    with torch.no_grad():
+        before = float(objective.loss(trainer.policy, batch))
+    trainer.ppo.update(trainer.storage, np.random.default_rng(0))
+    with torch.no_grad():
+        assert float(objective.loss(trainer.policy, batch)) < before  # its own steps reduce it on this rollout
+    saved = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+    assert saved["objective_optimizers"]["goal_mse"]["state"]  # Adam's moments, restored on resume
+    resumed = Trainer(small_config("objective-chen", updates=3), tmp_path, resume=True)
+    moments = resumed.ppo.objectives[0].optimizer.state_dict()["state"]
+    assert torch.equal(moments[0]["exp_avg"], saved["objective_optimizers"]["goal_mse"]["state"][0]["exp_avg"])
+
+
 # --- two stages -----------------------------------------------------------------------------------------------
 def test_a_second_stage_starts_from_the_first_freezes_and_reinitialises_what_it_names(tmp_path):
     first = Trainer(small_config(updates=1), tmp_path / "stage1")
@@ -279,7 +331,7 @@ def test_bad_stage_input_is_refused_in_one_line(tmp_path):
         with pytest.raises(SavibenchError, match=message) as error:
             Trainer(small_config(**overrides), run_dir)
         assert "\n" not in str(error.value)
-        assert not (run_dir / "checkpoint.pt").exists()
+        assert not (run_dir / "checkpoint.pt").exists() and not (run_dir / "run.json").exists()
 
 
 # --- options ---------------------------------------------------------------------------------------------------
