@@ -30,15 +30,24 @@ An agent with ``trains = True`` also provides what ``savibench train`` needs (su
 
         perfect_stopping = False               # trained and evaluated with the evaluator's perfect stopping
         optional_observation_keys = ()         # also read when the training task gives them
+        label_keys = ()                        # training-only labels (privileged facts) for its losses; never
+                                               # passed to act, and not counted as privileged on leaderboards
 
         @classmethod
-        def build_policy(cls, preset: str, observation_keys=None) -> savibench.train.policy.RecurrentActorCritic:
+        def build_policy(cls, preset: str, observation_keys=None) -> savibench.train.policy.ActorCritic:
             '''A fresh policy with training preset ``preset``'s sizes ("cpu" or "paper"); it reads
             ``observation_keys`` (the declared ones plus the optional ones the task gives) and the
-            privileged keys as tensors (B, ...).'''
+            privileged keys as tensors (B, ...). Any ActorCritic: a GRU, a memory, auxiliary losses,
+            parameter groups, rollout objectives and named parts (see savibench.train.policy).'''
         @classmethod
         def from_policy(cls, policy, training_steps=None, observation_keys=None) -> "MyAgent":
             '''An agent acting with an in-memory policy (validation during training).'''
+
+    optionally, for an agent that acts through multi-step options (savibench.train.options)::
+
+        @classmethod
+        def option_controller(cls, num_envs: int, preset: str) -> OptionController: ...
+        option_feature_keys = ()               # policy inputs the controller adds at each decision
 
     and ``__init__(checkpoint)`` loads the checkpoints that training writes
     (:mod:`savibench.train.checkpoint`, read with ``torch.load(weights_only=True)``).
