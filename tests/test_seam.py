@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import copy
 import json
+import os
+import subprocess
+import sys
 from types import SimpleNamespace
 
 import numpy as np
@@ -321,9 +324,15 @@ def test_bad_stage_input_is_refused_in_one_line(tmp_path):
     objectgoal.run()
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(b"not a checkpoint")
+    chen = Trainer(small_config(updates=1), tmp_path / "chen")
+    chen.run()
+    other_preset = torch.load(tmp_path / "chen" / "checkpoint.pt", weights_only=True)
+    other_preset["preset"] = "paper"
+    torch.save(other_preset, tmp_path / "paper.pt")
     cases = [({"init_from": str(tmp_path / "missing.pt")}, "does not exist"),
              ({"init_from": str(corrupt)}, "cannot be read"),
              ({"init_from": str(tmp_path / "og" / "checkpoint.pt")}, "trained for agent 'objectgoal'"),
+             ({"init_from": str(tmp_path / "paper.pt")}, "preset 'paper', not 'cpu'"),
              ({"freeze": ("encoder.smell",)}, "'encoder.smell' is not a part .* encoder.visual"),
              ({"reinit": ("actor",)}, "only applies with --init-from")]
     for overrides, message in cases:
@@ -332,6 +341,11 @@ def test_bad_stage_input_is_refused_in_one_line(tmp_path):
             Trainer(small_config(**overrides), run_dir)
         assert "\n" not in str(error.value)
         assert not (run_dir / "checkpoint.pt").exists() and not (run_dir / "run.json").exists()
+    command = ["train", "--agent", "chen", "--out", str(tmp_path / "cli"), "--freeze", "encoder.smell"]
+    proc = subprocess.run([sys.executable, "-m", "savibench", *command], capture_output=True, text=True,
+                          env={**os.environ, "COLUMNS": "300"})
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert "'encoder.smell' is not a part" in proc.stderr
 
 
 # --- options ---------------------------------------------------------------------------------------------------
