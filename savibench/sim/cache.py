@@ -2,7 +2,9 @@
 
 Entries are written atomically (temporary file + ``os.replace``) and carry a SHA-256 checksum of
 their payload, so an interrupted write never leaves a half entry and a corrupt or truncated one is
-detected, reported in one line and rebuilt.
+detected, reported in one line and rebuilt. Every file savibench writes goes through
+:func:`atomic_write_bytes` and gets the mode ``open()`` would give it (0666 less the umask), so a
+shared cache or leaderboard folder stays readable to others.
 """
 
 from __future__ import annotations
@@ -38,12 +40,24 @@ def cache_dir() -> Path:
     return root
 
 
+def _umask() -> int:
+    """The process's umask (reading it means setting it, so it is set straight back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that readers see either the old file or the whole new one."""
+    """Write ``data`` to ``path`` so that readers see either the old file or the whole new one.
+
+    The file gets the mode a plain ``open(path, "wb")`` would create (0666 less the umask), not
+    the 0600 of the temporary file it is written through.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
