@@ -135,7 +135,7 @@ def user_bank(tmp_path):
 def test_user_bank_at_44_1_khz_loads_resampled_with_synthetic_distractors(user_bank, bank):
     mine = load_sound_bank(user_bank)
     clip = mine.clip("bed", "val")
-    assert clip.dtype == np.float32 and clip.size == int(2.5 * SR)
+    assert clip.dtype == np.float32 and clip.size == 2 * SR  # 2.5 s, trimmed to whole seconds
     spectrum = np.abs(np.fft.rfft(clip))
     assert abs(np.argmax(spectrum) * SR / clip.size - 440) < 2  # same pitch after resampling
     assert str(user_bank) in mine.source and mine.content_hash != bank.content_hash

@@ -52,6 +52,7 @@ def generate(split: str = typer.Option("test", "--split", help="train, val or te
              ) -> None:
     """Generate an episode dataset and write it in habitat's layout ({split}/{split}.json.gz)."""
     from savibench.cli.scenes import progress
+    from savibench.envs.runtime import episodes_cache_key
     from savibench.episodes import EPISODE_COUNTS, episodes_path, generate_episodes, save_episodes
     from savibench.sim.presets import SPLIT_SIZES, check_split, get_preset
     from savibench.sim.scene import build_scenes
@@ -71,7 +72,7 @@ def generate(split: str = typer.Option("test", "--split", help="train, val or te
         gen = bar.add_task("episodes per scene", total=SPLIT_SIZES[split])
         episodes, meta = generate_episodes(split, preset, total, seed, names, variant,
                                            on_scene=lambda _: bar.advance(gen))
-    path = episodes_path(preset, split, f"{variant}-{total}")
+    path = episodes_path(preset, split, episodes_cache_key(variant, names or [], total))
     if seed != 0:
         path = path.with_name(f"{split}-seed{seed}.json.gz")
     save_episodes(path, episodes, meta)

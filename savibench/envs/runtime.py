@@ -12,6 +12,7 @@ which takes the place of the episode's static distractor.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import replace
 
 import numpy as np
@@ -32,6 +33,15 @@ from savibench.sim.presets import check_split
 from savibench.sim.scene import Scene, load_scene_by_id, navigation_scene, parse_scene_id
 from savibench.sim.sounds import SoundBank, load_sound_bank
 from savibench.tasks import Task, load_task
+
+
+def episodes_cache_key(variant: str, distractors: list[str], count: int) -> str:
+    """The episode-cache variant of ``count`` generated episodes: distractor episodes draw their
+    distractor from ``distractors``, so a bank with other distractor names gets its own file."""
+    if not distractors:
+        return f"{variant}-{count}"
+    names = hashlib.sha256("\n".join(sorted(distractors)).encode()).hexdigest()[:8]
+    return f"{variant}-{names}-{count}"
 
 
 class TaskRuntime:
@@ -83,7 +93,7 @@ class TaskRuntime:
         default = self.task.episodes if self.split == self.task.scene_split else EPISODE_COUNTS[preset][self.split]
         count = count or default
         variant = f"distractor-{self.distractor_split}" if self.distractor_split else "plain"
-        path = episodes_path(preset, self.split, f"{variant}-{count}")
+        path = episodes_path(preset, self.split, episodes_cache_key(variant, self.distractor_types(), count))
         if path.exists():
             return load_episodes(path)[0]
         episodes, meta = generate_episodes(self.split, preset, count, distractors=self.distractor_types() or None,

@@ -7,8 +7,9 @@ distractors of 10 s, split 73/11/18 with the 18 test (and 11 val) sounds each fr
 It is written once as 16-bit WAV files in SoundSpaces' layout under
 ``cache_dir()/sounds/synthetic-v1-seed{seed}/`` and read back from there afterwards.
 
-A user's own bank uses the same layout, ``DIR/{train,val,test}/{category}.wav`` (any sample rate,
-resampled to 16 kHz), with optional ``DIR/distractors/{train,val,test}/{name}.wav``; without those
+A user's own bank uses the same layout, ``DIR/{train,val,test}/{category}.wav`` (mono, any sample
+rate, resampled to 16 kHz; any length of at least 2 s, trimmed to whole seconds: the last partial
+second is dropped), with optional ``DIR/distractors/{train,val,test}/{name}.wav``; without those
 the synthetic distractors are used.
 
 Example::
@@ -223,7 +224,12 @@ def _write_bank(root: Path, bank: SoundBank, clips: dict, distractors: dict, see
 
 
 def read_wav(path: Path) -> np.ndarray:
-    """A mono WAV file as float32 at 16 kHz, or a one-line error naming the file and what is wrong."""
+    """A mono WAV file as float32 at 16 kHz, trimmed to whole seconds, or a one-line error naming the
+    file and what is wrong.
+
+    Recordings are rarely a whole number of seconds long; the last partial second (under 1 s, after
+    resampling) is dropped rather than padded with silence, so a looping clip never plays a gap.
+    """
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", wavfile.WavFileWarning)  # unknown chunks (metadata) are harmless
@@ -245,7 +251,7 @@ def read_wav(path: Path) -> np.ndarray:
     if rate != SAMPLE_RATE:
         common = gcd(int(rate), SAMPLE_RATE)
         wave = signal.resample_poly(wave, SAMPLE_RATE // common, int(rate) // common).astype(np.float32)
-    return wave
+    return wave[: wave.size - wave.size % SAMPLE_RATE]  # the renderer plays whole 1-s windows
 
 
 def _as_float(data: np.ndarray) -> np.ndarray:
