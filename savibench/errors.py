@@ -21,3 +21,10 @@ def unknown(kind: str, value: object, allowed: Iterable[object]) -> SavibenchErr
     hint = f" Did you mean {close[0]!r}?" if close else ""
     shown = ", ".join(allowed) if len(allowed) <= 25 else ", ".join(allowed[:25]) + ", ..."
     return SavibenchError(f"unknown {kind} {value!r}.{hint} Allowed: {shown}.")
+
+
+def check_at_least(option: str, value: int | None, minimum: int, hint: str = "") -> None:
+    """Refuse a command-line number below ``minimum`` (None, an option left out, passes), naming the
+    option and the value; ``hint`` says what to give instead."""
+    if value is not None and value < minimum:
+        raise SavibenchError(f"{option} {value} must be at least {minimum}{'; ' + hint if hint else ''}.")

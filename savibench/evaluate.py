@@ -29,7 +29,7 @@ from savibench.envs.audionav import make_batch
 from savibench.envs.core import STOP
 from savibench.envs.runtime import TaskRuntime
 from savibench.episodes import episodes_hash
-from savibench.errors import SavibenchError
+from savibench.errors import SavibenchError, check_at_least
 from savibench.metrics import aggregate, episode_metrics
 from savibench.results import SCHEMA_VERSION, load_results, save_results
 from savibench.sim.presets import GENERATOR_VERSION
@@ -158,10 +158,12 @@ def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[
     initialised), rank r plays episodes r, r + W, ... and rank 0 writes the merged file.
     """
     started = time.perf_counter()
+    check_at_least("--envs", config.num_envs, 1, "it is how many episodes are stepped together")
+    check_at_least("--seed", config.seed, 0, "evaluation seeds are non-negative")
     plugin = get_plugin(config.agent)
     agent = plugin.load()(checkpoint=config.checkpoint)
     runtime = TaskRuntime(config.task, sound_bank=config.sound_bank)
-    episodes = runtime.episodes[: config.num_episodes] if config.num_episodes else runtime.episodes
+    episodes = _chosen_episodes(runtime, config.num_episodes)
     header = _header(config, runtime, agent, plugin, episodes)
     mine = episodes[rank::world_size]
     part = out.with_name(f"{out.name}.rank{rank}") if out is not None and world_size > 1 else out
@@ -199,6 +201,15 @@ def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[
     if world_size > 1:
         results = _merge_ranks(results, order, config, out, started, rank)
     return results
+
+
+def _chosen_episodes(runtime: TaskRuntime, count: int | None) -> list:
+    """The first ``count`` episodes of the task (all of them for None), or a one-line error."""
+    available = len(runtime.episodes)
+    if count is not None and not 1 <= count <= available:
+        raise SavibenchError(f"--episodes {count} is out of range: task {runtime.task.name!r} has {available} "
+                             f"episodes; give 1..{available}, or leave --episodes out to evaluate all of them.")
+    return runtime.episodes[:count]
 
 
 def _empty_aggregate() -> dict:

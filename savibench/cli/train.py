@@ -86,9 +86,14 @@ def train_command(
                                     "curriculum against collapsing onto STOP; results say so)."),
 ) -> None:
     """Train a learning agent with PPO; under `torchrun --nproc_per_node=P` with DD-PPO over P workers."""
+    from savibench.errors import check_at_least
     from savibench.train.distributed import Workers
     from savibench.train.trainer import TrainConfig, Trainer
 
+    for option, value, minimum in (("--steps", steps, 1), ("--envs", envs, 1), ("--seed", seed, 0),
+                                   ("--episodes", episodes, 1), ("--val-every", val_every, 0),
+                                   ("--val-episodes", val_episodes, 1), ("--stop-warmup", stop_warmup, 0)):
+        check_at_least(option, value, minimum)
     config = TrainConfig(agent=agent, task=task, preset=preset, steps=steps, num_envs=envs, seed=seed,
                          episodes=episodes, val_every=val_every, val_episodes=val_episodes, device=device,
                          stop_warmup=stop_warmup)
