@@ -264,6 +264,15 @@ def load_board(task: str, root: Path = DEFAULT_ROOT) -> dict:
     return board
 
 
+def no_entries(task: str, root: Path) -> SavibenchError:
+    """The error for a task without a leaderboard under ``root``: where it looked and how to look elsewhere."""
+    path = board_path(task, root).resolve()
+    found = "is empty" if path.exists() else "does not exist"
+    return SavibenchError(f"no leaderboard entries for task {task!r}: {path} {found}; point --root at the folder "
+                          f"holding {path.name} (a checkout's leaderboards/), or submit a results file with "
+                          "`savibench leaderboard submit RESULTS`.")
+
+
 def entry_label(entry: dict) -> str:
     """How an entry is named in tables and on the command line: agent, plus '+perfect-stopping' if used."""
     return entry["agent"] + ("+perfect-stopping" if entry["perfect_stopping"] else "")
@@ -386,8 +395,7 @@ def show(task: str, root: Path = DEFAULT_ROOT) -> Table:
     """The leaderboard of ``task`` as a rich table, ranked by Success."""
     board = load_board(task, root)
     if not board["entries"]:
-        raise SavibenchError(f"no leaderboard entries for task {task!r} under {root}; submit a results file "
-                             "with `savibench leaderboard submit RESULTS`.")
+        raise no_entries(task, root)
     table = Table(*_COLUMNS, title=f"{task}: mean and [95% CI], metrics in %, DTG in m")
     for row in _rows(board):
         # one value per line keeps the table readable in an 80-column terminal
@@ -413,6 +421,8 @@ def _entry_results(board: dict, name: str, root: Path) -> dict:
     """The results behind entry ``name``, or the results file ``name`` itself (a path ending in .json)."""
     if name.endswith(".json"):
         return load_results(Path(name))
+    if not board["entries"]:
+        raise no_entries(board["task"], root)
     return load_results(Path(root) / find_entry(board, name)["results"])
 
 

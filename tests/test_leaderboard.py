@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from typer.testing import CliRunner
 
 from savibench import __version__
 from savibench import leaderboard as boards
+from savibench.cli import app as cli_app
 from savibench.cli.leaderboard import app
 from savibench.envs.runtime import TaskRuntime
 from savibench.episodes import episodes_hash, scene_episodes
@@ -285,7 +287,6 @@ def test_cli_submit_show_compare(tmp_path):
 
 def test_a_shipped_checkpoint_is_matched_by_hash_wherever_the_agent_is_installed():
     import hashlib
-    from pathlib import Path
 
     from savibench_agents.chen import ChenAgent
 
@@ -295,3 +296,27 @@ def test_a_shipped_checkpoint_is_matched_by_hash_wherever_the_agent_is_installed
     shipped = {"name": "chen", "checkpoint": None, "checkpoint_shipped": True, "checkpoint_sha256": digest}
     assert _checkpoint_problem(shipped) is None
     assert "does not ship" in _checkpoint_problem({**shipped, "checkpoint_sha256": "0" * 64})
+
+
+def test_the_readmes_compare_examples_run_as_written(monkeypatch):
+    # Before the fix --task had no default and both examples failed with "Missing option '--task'".
+    repo = Path(__file__).resolve().parents[1]
+    examples = [m.group(1).split() for m in re.finditer(r"`savibench (leaderboard compare\s[^`]*)`",
+                                                         (repo / "README.md").read_text())]
+    assert len(examples) >= 2
+    monkeypatch.chdir(repo)
+    for args in examples:
+        result = CliRunner().invoke(cli_app, args)
+        assert result.exit_code == 0, (args, result.output, result.exception)
+        assert "Success" in result.output and "pts" in result.output
+
+
+def test_an_empty_leaderboard_says_where_it_looked_and_how_to_look_elsewhere(tmp_path, monkeypatch):
+    # Before the fix: "no leaderboard entries for task 'unheard' under leaderboards" (a relative path, no
+    # way out named) from show, and "unknown entry on leaderboard 'unheard' 'chen'. Allowed: ." from compare.
+    monkeypatch.chdir(tmp_path)
+    for args in (["show"], ["compare", "chen", "random"]):
+        result = CliRunner().invoke(app, [*args, "--task", "unheard"])
+        message = str(result.exception)
+        assert isinstance(result.exception, SavibenchError), result.output
+        assert str((tmp_path / "leaderboards" / "unheard.json").resolve()) in message and "--root" in message

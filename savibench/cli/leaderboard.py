@@ -14,8 +14,9 @@ app = typer.Typer(help="Submit results files, show leaderboards, compare entries
                   no_args_is_help=True)
 console = Console()
 
-ROOT = typer.Option(Path("leaderboards"), "--root", help="Leaderboard folder (TASK.json, TASK.md, results/).")
-TASK = typer.Option(..., "--task", help="Task name, e.g. unheard.")
+ROOT = typer.Option(Path("leaderboards"), "--root", help="Leaderboard folder (TASK.json, TASK.md, results/); "
+                    "default: leaderboards/ in the current directory, as in a checkout.")
+TASK = typer.Option("unheard", "--task", help="Task name (see `savibench tasks list`).")
 
 
 @app.command()
