@@ -14,6 +14,8 @@ The protocol, batched over the envs of one evaluation::
         privileged_keys = ()                   # keys of info["privileged"] it needs (declared, shown)
         trains = False                         # whether `savibench train` can train it
         default_checkpoint = None              # path of a shipped checkpoint, or None
+        takes_checkpoint = False               # optional: whether --checkpoint means anything to it
+                                               # (default: it ships one or trains); otherwise refused
 
         def __init__(self, checkpoint: str | None = None): ...
         def begin_episode(self, env_index: int, seed: int) -> None:
@@ -23,7 +25,7 @@ The protocol, batched over the envs of one evaluation::
             '''One action (0 STOP, 1 FORWARD, 2 LEFT, 3 RIGHT) for each listed env slot.
 
             ``observations`` are batched in the order of ``env_indices`` (B, ...); ``privileged``
-            holds, per slot, only the declared keys of info["privileged"].'''
+            holds, per slot, only the declared keys of info["privileged"] (one of PRIVILEGED_KEYS).'''
 
 An agent with ``trains = True`` also provides what ``savibench train`` needs (subclassing
 :class:`savibench.train.agent.LearnedAgent` gives all of it but ``build_policy``)::
@@ -60,6 +62,9 @@ from savibench.errors import SavibenchError
 GROUP = "savibench.agents"
 REQUIRED_ATTRIBUTES = ("name", "version", "observation_keys", "privileged_keys")
 REQUIRED_METHODS = ("begin_episode", "act")
+PRIVILEGED_KEYS = ("goal_position", "goal_vector", "category", "geodesic_distance", "sound_on", "on_view_point",
+                   "node", "heading", "oracle_action")
+"""The keys of the env's ``info["privileged"]`` an agent may declare (see savibench.envs.audionav)."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +86,12 @@ class AgentPlugin:
         missing += [m for m in REQUIRED_METHODS if not callable(getattr(cls, m, None))]
         if missing:
             raise SavibenchError(self.failure(f"does not satisfy the Agent protocol (missing {', '.join(missing)})"))
+        for key in cls.privileged_keys:
+            if key not in PRIVILEGED_KEYS:
+                close = difflib.get_close_matches(str(key), PRIVILEGED_KEYS, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise SavibenchError(self.failure(f"declares privileged key {key!r}, which the env does not "
+                                                  f"provide{hint}; privileged keys: {', '.join(PRIVILEGED_KEYS)}"))
         return cls
 
     def failure(self, reason: str) -> str:
@@ -108,7 +119,23 @@ def get_plugin(name: str) -> AgentPlugin:
     return plugins[name]
 
 
+def takes_checkpoint(cls: type) -> bool:
+    """Whether an agent class reads a checkpoint: it says so, or it ships one or trains."""
+    declared = getattr(cls, "takes_checkpoint", None)
+    if declared is not None:
+        return bool(declared)
+    return bool(getattr(cls, "default_checkpoint", None) or getattr(cls, "trains", False))
+
+
+def make_agent(cls: type, checkpoint: str | None = None):
+    """An instance of agent class ``cls`` with ``checkpoint`` (None: its shipped one, if any); an agent
+    that reads no checkpoint refuses one rather than ignoring it and recording it as the run's."""
+    if checkpoint is not None and not takes_checkpoint(cls):
+        raise SavibenchError(f"agent {cls.name!r} reads no checkpoint (it ships none and does not train), so "
+                             f"--checkpoint {checkpoint} would be ignored; leave --checkpoint out.")
+    return cls(checkpoint=checkpoint)
+
+
 def load_agent(name: str, checkpoint: str | None = None):
     """Instantiate agent ``name``; ``checkpoint`` None means its shipped checkpoint, if any."""
-    cls = get_plugin(name).load()
-    return cls(checkpoint=checkpoint)
+    return make_agent(get_plugin(name).load(), checkpoint)

@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from savibench import __version__
-from savibench.agents import get_plugin
+from savibench.agents import get_plugin, make_agent
 from savibench.envs.audionav import make_batch
-from savibench.envs.core import STOP
+from savibench.envs.core import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
 from savibench.envs.runtime import TaskRuntime
 from savibench.episodes import episodes_hash
 from savibench.errors import SavibenchError, check_at_least
@@ -110,6 +110,23 @@ def _resume(out: Path | None, header: dict) -> dict[str, dict]:
     return {r["episode_id"]: r for r in old["episodes"]}
 
 
+def agent_actions(agent, returned, slots: list[int]) -> np.ndarray:
+    """What ``agent.act`` returned for ``slots`` as int64 actions, or a one-line error naming the agent,
+    the slot and the value (a NaN would otherwise become action -9223372036854775808)."""
+    actions = np.asarray(returned).reshape(-1)
+    if actions.shape[0] != len(slots):
+        raise SavibenchError(f"agent {agent.name!r} returned {actions.shape[0]} actions for {len(slots)} env slots; "
+                             "act must return one per slot it is given.")
+    numeric = actions.dtype.kind in "biuf"
+    valid = np.isin(actions, (STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT)) if numeric else np.zeros(len(slots), bool)
+    if not valid.all():
+        k = int(np.flatnonzero(~valid)[0])
+        value = actions[k].item() if numeric else actions[k]
+        raise SavibenchError(f"agent {agent.name!r} returned action {value!r} for env slot {slots[k]}; act must "
+                             "return integers: 0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT.")
+    return actions.astype(np.int64)
+
+
 def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect_stopping: bool, num_envs: int,
                  on_record: Callable[[dict], None], ablated: tuple[str, ...] = ()) -> None:
     """Play ``episodes`` with ``agent`` in batches of ``num_envs`` slots; ``on_record`` gets each record.
@@ -133,7 +150,7 @@ def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect
         observations.update({key: np.zeros_like(observations[key]) for key in ablated})
         infos = [batch.info(i)["privileged"] for i in active]
         privileged = [{k: info[k] for k in agent.privileged_keys} for info in infos]
-        actions = np.asarray(agent.act(active, observations, privileged), dtype=np.int64).reshape(-1)
+        actions = agent_actions(agent, agent.act(active, observations, privileged), active)
         if perfect_stopping:
             actions = np.where([info["on_view_point"] for info in infos], STOP, actions)
         _, terminated, truncated, step_infos = batch.step(actions, active)
@@ -161,7 +178,7 @@ def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[
     check_at_least("--envs", config.num_envs, 1, "it is how many episodes are stepped together")
     check_at_least("--seed", config.seed, 0, "evaluation seeds are non-negative")
     plugin = get_plugin(config.agent)
-    agent = plugin.load()(checkpoint=config.checkpoint)
+    agent = make_agent(plugin.load(), config.checkpoint)
     runtime = TaskRuntime(config.task, sound_bank=config.sound_bank)
     episodes = _chosen_episodes(runtime, config.num_episodes)
     header = _header(config, runtime, agent, plugin, episodes)

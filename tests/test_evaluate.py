@@ -221,3 +221,73 @@ def test_ctrl_c_in_a_command_says_that_finished_work_is_kept(monkeypatch, capsys
         main()
     assert exit_info.value.code == 130
     assert "interrupted; finished work is kept" in capsys.readouterr().err
+
+
+class _Declaring:
+    """A plugin's agent class with settable privileged keys and actions."""
+
+    name, version = "peeker", "0"
+    observation_keys, privileged_keys = (), ("goal_distance",)
+    action = 1
+
+    def __init__(self, checkpoint=None):
+        pass
+
+    def begin_episode(self, env_index, seed):
+        pass
+
+    def act(self, env_indices, observations, privileged):
+        return [self.action] * len(env_indices)
+
+
+class _EntryPoint:
+    """Stands in for an importlib EntryPoint whose import gives ``cls``."""
+
+    def __init__(self, cls):
+        self.cls = cls
+
+    def load(self):
+        return self.cls
+
+
+def test_an_unknown_privileged_key_is_one_line_naming_the_plugin_and_the_key(monkeypatch):
+    import savibench.agents as agents
+
+    # Before the fix this was a KeyError traceback from run_episodes, after the first reset.
+    plugin = agents.AgentPlugin("peeker", "peeker-dist", "0.1", _EntryPoint(_Declaring))
+    monkeypatch.setattr(agents, "find_agents", lambda: {"peeker": plugin})
+    with pytest.raises(SavibenchError, match="failed to load agent peeker from peeker-dist: declares privileged key "
+                                             "'goal_distance'.*did you mean 'geodesic_distance'"):
+        evaluate(EvalConfig(task="unheard", agent="peeker", num_episodes=1))
+
+
+def test_the_declarable_privileged_keys_are_the_envs():
+    from savibench.agents import PRIVILEGED_KEYS
+    from savibench.envs.audionav import make_batch
+    from savibench.envs.runtime import TaskRuntime
+
+    runtime = TaskRuntime("unheard", episode_count=EPISODES)
+    batch = make_batch(runtime, 1, ())
+    batch.reset_env(0, runtime.episodes[0])
+    assert sorted(batch.info(0)["privileged"]) == sorted(PRIVILEGED_KEYS)
+
+
+@pytest.mark.parametrize("action", [float("nan"), 7, 1.5])
+def test_a_bad_action_names_the_agent_and_the_value(action):
+    from savibench.envs.runtime import TaskRuntime
+
+    # Before the fix a NaN reached the env as action -9223372036854775808 (and 1.5 silently became 1).
+    agent = _Declaring()
+    agent.privileged_keys, agent.action = (), action
+    runtime = TaskRuntime("unheard", episode_count=EPISODES)
+    with pytest.raises(SavibenchError, match=f"agent 'peeker' returned action {action!r} for env slot 0; act must "
+                                             "return integers"):
+        evaluate_module.run_episodes(agent, runtime, runtime.episodes[:1], 0, False, 1, lambda r: None)
+
+
+def test_an_agent_without_weights_refuses_a_checkpoint(tmp_path):
+    # Before the fix README.md was accepted and recorded as the random agent's checkpoint.
+    with pytest.raises(SavibenchError, match="agent 'random' reads no checkpoint .* leave --checkpoint out"):
+        evaluate(EvalConfig(task="unheard", agent="random", checkpoint="README.md", num_episodes=1),
+                 tmp_path / "r.json")
+    assert not (tmp_path / "r.json").exists()
