@@ -97,17 +97,34 @@ def _acoustics_version() -> str:
     return str(getattr(acoustics, "ACOUSTICS_VERSION", "unknown"))
 
 
-def _resume(out: Path | None, header: dict) -> dict[str, dict]:
-    """Records already finished by an earlier run with the same configuration."""
-    if out is None or not out.exists():
+_RESUME_KEYS = ("agent", "task", "split", "seed", "perfect_stopping", "dataset", "ablated_observations")
+
+
+def _resume(out: Path | None, header: dict, overwrite: bool = False) -> dict[str, dict]:
+    """Records already finished by an earlier run with the same configuration (none with ``overwrite``)."""
+    if out is None or not out.exists() or overwrite:
         return {}
     old = load_results(out)
     old["agent"] = {"checkpoint_shipped": False, **old["agent"]}  # files written before the field existed
-    same = all(old.get(k) == header.get(k) for k in ("agent", "task", "split", "seed", "perfect_stopping",
-                                                       "dataset", "ablated_observations"))
-    if not same:
-        raise SavibenchError(f"{out} holds results of a different evaluation; choose another --out or delete it.")
+    differences = _differences({k: old.get(k) for k in _RESUME_KEYS}, {k: header.get(k) for k in _RESUME_KEYS})
+    if differences:
+        hint = " (another --episodes or episode list)" if "dataset.episodes_hash" in differences[0] else ""
+        raise SavibenchError(f"{out} holds results of a different evaluation ({len(old['episodes'])} episodes; "
+                             f"{'; '.join(differences[:3])}{hint}); choose another --out, or pass --overwrite to "
+                             "replace it.")
     return {r["episode_id"]: r for r in old["episodes"]}
+
+
+def _differences(file: dict, run: dict, prefix: str = "") -> list[str]:
+    """``key: file A, this run B`` for every leaf where two headers differ (nested dicts by dotted key)."""
+    found = []
+    for key in sorted(set(file) | set(run)):
+        a, b = file.get(key), run.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            found += _differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            found.append(f"{prefix}{key}: file {a!r}, this run {b!r}")
+    return found
 
 
 def agent_actions(agent, returned, slots: list[int]) -> np.ndarray:
@@ -167,8 +184,12 @@ def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect
 
 
 def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[[dict], None] | None = None,
-             rank: int = 0, world_size: int = 1, on_start: Callable[[int], None] | None = None) -> dict:
+             rank: int = 0, world_size: int = 1, on_start: Callable[[int], None] | None = None,
+             overwrite: bool = False) -> dict:
     """Evaluate an agent on a task; returns the results dict (and writes it to ``out`` if given).
+
+    An existing ``out`` of the same configuration is resumed; of another, refused naming what
+    differs, unless ``overwrite`` (start afresh and replace it).
 
     ``on_start(n)`` is told how many episodes this rank will report, ``on_progress(record)`` gets
     each finished episode (resumed ones first). With ``world_size`` > 1 (torch.distributed
@@ -184,7 +205,7 @@ def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[
     header = _header(config, runtime, agent, plugin, episodes)
     mine = episodes[rank::world_size]
     part = out.with_name(f"{out.name}.rank{rank}") if out is not None and world_size > 1 else out
-    records = _resume(part, header)
+    records = _resume(part, header, overwrite)
     order = {e.episode_id: k for k, e in enumerate(episodes)}
     last_save = [time.perf_counter()]
 

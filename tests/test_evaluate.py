@@ -291,3 +291,22 @@ def test_an_agent_without_weights_refuses_a_checkpoint(tmp_path):
         evaluate(EvalConfig(task="unheard", agent="random", checkpoint="README.md", num_episodes=1),
                  tmp_path / "r.json")
     assert not (tmp_path / "r.json").exists()
+
+
+def test_a_different_evaluation_in_out_names_what_differs_and_overwrite_replaces_it(tmp_path):
+    from typer.testing import CliRunner
+
+    from savibench.cli import app
+
+    # Before the fix: "... holds results of a different evaluation; choose another --out or delete it."
+    out = tmp_path / "results.json"
+    base = ["eval", "--agent", "random", "--perfect-stopping", "--envs", "2", "--out", str(out)]
+    assert CliRunner().invoke(app, [*base, "--episodes", "2"]).exit_code == 0
+    refused = CliRunner().invoke(app, [*base, "--episodes", "3", "--seed", "4"])
+    message = str(refused.exception)
+    assert isinstance(refused.exception, SavibenchError) and "\n" not in message
+    assert "dataset.episodes_hash: file '" in message and "seed: file 0, this run 4" in message
+    assert "choose another --out, or pass --overwrite" in message
+    replaced = CliRunner().invoke(app, [*base, "--episodes", "3", "--seed", "4", "--overwrite"])
+    assert replaced.exit_code == 0, replaced.output
+    assert len(load_results(out)["episodes"]) == 3 and load_results(out)["seed"] == 4

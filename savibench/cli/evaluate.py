@@ -54,6 +54,8 @@ def eval_command(
     perfect_stopping: bool = typer.Option(False, "--perfect-stopping",
                                           help="Issue STOP for the agent on a goal view point (privileged)."),
     out: Path = typer.Option(None, "--out", help="Results file (JSON); an interrupted run resumes from it."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace --out even if it holds another evaluation "
+                                   "(default: resume it, or refuse if it differs)."),
     envs: int = typer.Option(16, "--envs", help="Episodes stepped together."),
     sound_bank: str = typer.Option(None, "--sound-bank", help="Your own sound bank (SoundSpaces layout)."),
     distributed: bool = typer.Option(False, "--distributed", help="Shard episodes over torch.distributed ranks "
@@ -89,7 +91,7 @@ def eval_command(
                        success=f"{seen['success'] / seen['n']:.1%}")
 
         results = evaluate(config, out, on_progress, rank, world,
-                           on_start=lambda n: bar.update(handle, total=n))
+                           on_start=lambda n: bar.update(handle, total=n), overwrite=overwrite)
     if rank == 0:
         console.print(results_table(results))
         console.print(f"results written to {out}")
