@@ -230,11 +230,17 @@ def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[
     todo = [e for e in mine if e.episode_id not in records]
     if on_start:
         on_start(len(mine))
-    for record in list(records.values()):
-        if on_progress:
-            on_progress(record)
-    run_episodes(agent, runtime, todo, config.seed, config.perfect_stopping, config.num_envs, on_record,
-                 tuple(config.ablated))
+    resumed = len(records)
+    try:
+        for record in list(records.values()):
+            if on_progress:
+                on_progress(record)
+        run_episodes(agent, runtime, todo, config.seed, config.perfect_stopping, config.num_envs, on_record,
+                     tuple(config.ablated))
+    except BaseException:  # Ctrl-C or an error: keep every episode finished so far, then stop
+        if len(records) > resumed:
+            write(complete=False)
+        raise
     results = write(complete=True)
     if world_size > 1:
         results = _merge_ranks(results, order, config, out, started, rank)

@@ -310,3 +310,20 @@ def test_a_different_evaluation_in_out_names_what_differs_and_overwrite_replaces
     replaced = CliRunner().invoke(app, [*base, "--episodes", "3", "--seed", "4", "--overwrite"])
     assert replaced.exit_code == 0, replaced.output
     assert len(load_results(out)["episodes"]) == 3 and load_results(out)["seed"] == 4
+
+
+def test_ctrl_c_keeps_every_finished_episode(tmp_path):
+    # Before the fix only the last periodic save (every 5 s) reached the disk: here none of the 3.
+    config = EvalConfig(task="unheard", agent="random", num_episodes=6, perfect_stopping=True, num_envs=2)
+    seen = []
+
+    def interrupt(record):
+        seen.append(record["episode_id"])
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    out = tmp_path / "partial.json"
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(config, out, on_progress=interrupt)
+    partial = load_results(out)
+    assert [r["episode_id"] for r in partial["episodes"]] == sorted(seen) and not partial["complete"]
