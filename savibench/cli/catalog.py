@@ -6,7 +6,8 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.table import Table
+from rich.markup import escape
+from rich.table import Column, Table
 
 from savibench.errors import SavibenchError
 
@@ -80,26 +81,49 @@ def generate(split: str = typer.Option("test", "--split", help="train, val or te
 
 
 @agents_app.command("list")
-def list_agents() -> None:
+def list_agents(as_json: bool = typer.Option(False, "--json", help="Print the plugins as a JSON list instead.")
+                ) -> None:
     """Installed agents: name, distribution, version, observations, privileged keys, checkpoint."""
+    import json
+
     from savibench.agents import find_agents
 
-    table = Table("agent", "distribution", "version", "observations", "privileged", "trains", "checkpoint")
-    failures = []
-    for name, plugin in find_agents().items():
-        try:
-            cls = plugin.load()
-        except SavibenchError as exc:
-            failures.append(str(exc))
-            table.add_row(name, plugin.distribution, plugin.distribution_version, "-", "-", "-", "[red]failed[/]")
+    rows = [_agent_row(name, plugin) for name, plugin in find_agents().items()]
+    if as_json:
+        print(json.dumps(rows, indent=1))
+        return
+    # Names are what users type: their column is never shortened; the others wrap, and fold long words
+    # rather than cut them.
+    width = max([len("agent"), *(len(row["name"]) for row in rows)])
+    table = Table(Column("agent", no_wrap=True, min_width=width),
+                  *(Column(header, overflow="fold") for header in ("distribution", "version", "observations",
+                                                                    "privileged", "trains", "checkpoint")))
+    for row in rows:
+        if row["error"]:
+            table.add_row(row["name"], row["distribution"], row["distribution_version"], "-", "-", "-",
+                          "[red]failed[/]")
             continue
-        table.add_row(name, plugin.distribution, f"{plugin.distribution_version} (agent {cls.version})",
-                      ", ".join(cls.observation_keys) or "-", ", ".join(cls.privileged_keys) or "-",
-                      "yes" if getattr(cls, "trains", False) else "no",
-                      "shipped" if getattr(cls, "default_checkpoint", None) else "-")
+        table.add_row(row["name"], row["distribution"], f"{row['distribution_version']} (agent {row['version']})",
+                      ", ".join(row["observation_keys"]) or "-", ", ".join(row["privileged_keys"]) or "-",
+                      "yes" if row["trains"] else "no", "shipped" if row["shipped_checkpoint"] else "-")
     console.print(table)
-    for line in failures:
-        console.print(f"[red]{line}[/]", highlight=False)
+    for row in rows:
+        if row["error"]:
+            console.print(f"[red]{escape(row['error'])}[/]", highlight=False)
+
+
+def _agent_row(name: str, plugin) -> dict:
+    """What `agents list` shows of one plugin; ``error`` is its load failure, if any."""
+    row = {"name": name, "distribution": plugin.distribution, "distribution_version": plugin.distribution_version,
+           "version": None, "observation_keys": [], "privileged_keys": [], "trains": False,
+           "shipped_checkpoint": False, "error": None}
+    try:
+        cls = plugin.load()
+    except SavibenchError as exc:
+        return {**row, "error": str(exc)}
+    return {**row, "version": str(cls.version), "observation_keys": list(cls.observation_keys),
+            "privileged_keys": list(cls.privileged_keys), "trains": bool(getattr(cls, "trains", False)),
+            "shipped_checkpoint": bool(getattr(cls, "default_checkpoint", None))}
 
 
 @agents_app.command("export")
