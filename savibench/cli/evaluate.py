@@ -8,8 +8,10 @@ from pathlib import Path
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
+
+from savibench.progress import progress
 
 console = Console()
 
@@ -79,7 +81,8 @@ def eval_command(
     out = out or Path(f"results-{agent}-{Path(task).stem}{ablation}.json")
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]}"),
                TextColumn("success {task.fields[success]}"), TimeElapsedColumn(), TimeRemainingColumn())
-    with Progress(*columns, console=console, disable=rank != 0 or bool(os.environ.get("SAVIBENCH_NO_PROGRESS"))) as bar:
+    quiet = rank != 0 or bool(os.environ.get("SAVIBENCH_NO_PROGRESS"))
+    with progress(console, *columns, disable=quiet) as bar:
         handle = bar.add_task(f"{agent} on {task}", total=None, rate="", success="-")
         seen = {"n": 0, "success": 0.0}
 
@@ -87,7 +90,8 @@ def eval_command(
             seen["n"] += 1
             seen["success"] += record["success"]
             elapsed = bar.tasks[0].elapsed or 1e-9
-            bar.update(handle, advance=1, rate=f"{seen['n'] / elapsed:.1f} ep/s",
+            rate = seen["n"] / elapsed
+            bar.update(handle, advance=1, rate=f"{rate:.1f} ep/s" if rate >= 1 else f"{1 / rate:.0f} s/ep",
                        success=f"{seen['success'] / seen['n']:.1%}")
 
         results = evaluate(config, out, on_progress, rank, world,

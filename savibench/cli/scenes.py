@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from savibench.errors import SavibenchError
@@ -21,10 +20,11 @@ SPLIT = typer.Option("test", "--split", help="Scene split: train (59), val (11) 
 PRESET = typer.Option("cpu", "--preset", help=f"Scene preset: {', '.join(PRESETS)}.")
 
 
-def progress() -> Progress:
-    """The progress bar style used by long commands."""
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    console=console)
+def progress():
+    """The progress display of long commands (savibench.progress: plain lines when not on a terminal)."""
+    from savibench.progress import progress as shared_progress
+
+    return shared_progress(console)
 
 
 @app.command()

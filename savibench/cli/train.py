@@ -112,15 +112,36 @@ def train_command(
         if trainer.update and main:
             console.print(f"resuming {out} after update {trainer.update} ({trainer.steps:,} steps)")
         quiet = not main or bool(os.environ.get("SAVIBENCH_NO_PROGRESS"))
-        with contextlib.nullcontext() if quiet else Live(view, console=console, refresh_per_second=2):
-            trainer.run(on_record=view.add)
+        if quiet or console.is_terminal:
+            with contextlib.nullcontext() if quiet else Live(view, console=console, refresh_per_second=2):
+                trainer.run(on_record=view.add)
+        else:  # a log, not a terminal: a live view would print nothing until the end
+            _train_logged(trainer, view, f"training {agent} on {trainer.task_name}", resolved.steps)
         if main:
-            if quiet:
+            if quiet or not console.is_terminal:
                 console.print(view.__rich__())
             console.print(f"wrote {out / 'checkpoint.pt'}, {out / 'metrics.jsonl'}"
                           + (f", {out / 'best.pt'}" if (out / "best.pt").exists() else ""))
     finally:
         workers.close()
+
+
+def _train_logged(trainer, view: TrainingView, description: str, total_steps: int) -> None:
+    """Run the trainer with progress as plain lines: the library's first-use builds, then the updates."""
+    from savibench.progress import progress
+
+    with progress(console) as bar:
+        task = bar.add_task(description, total=total_steps, completed=trainer.steps)
+
+        def on_record(record: dict) -> None:
+            view.add(record)
+            if record["kind"] != "val":
+                bar.update(task, completed=record["steps"], success=_percent(record["success"]),
+                           rate=f"{record['steps_per_second']:,.0f} steps/s")
+            else:
+                bar.update(task, val_success=_percent(record.get("val_success")))
+
+        trainer.run(on_record=on_record)
 
 
 def plot_training_command(

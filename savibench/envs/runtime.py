@@ -12,6 +12,7 @@ which takes the place of the episode's static distractor.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 from dataclasses import replace
 
@@ -27,10 +28,11 @@ from savibench.episodes import (
     save_episodes,
 )  # fmt: skip
 from savibench.errors import SavibenchError
+from savibench.progress import stage
 from savibench.sim.acoustics import SceneAcoustics
 from savibench.sim.audio import AudioRenderer
-from savibench.sim.presets import check_split
-from savibench.sim.scene import Scene, load_scene_by_id, navigation_scene, parse_scene_id
+from savibench.sim.presets import SPLIT_SIZES, check_split
+from savibench.sim.scene import Scene, load_scene_by_id, navigation_scene, parse_scene_id, scene_cache_path
 from savibench.sim.sounds import SoundBank, load_sound_bank
 from savibench.tasks import Task, load_task
 
@@ -96,8 +98,11 @@ class TaskRuntime:
         path = episodes_path(preset, self.split, episodes_cache_key(variant, self.distractor_types(), count))
         if path.exists():
             return load_episodes(path)[0]
-        episodes, meta = generate_episodes(self.split, preset, count, distractors=self.distractor_types() or None,
-                                           variant=variant)
+        scenes = min(count, SPLIT_SIZES[self.split])
+        with stage(f"generating {count} {self.task.name} episodes on the {preset} {self.split} scenes "
+                   "(first use; cached after)", scenes) as advance:
+            episodes, meta = generate_episodes(self.split, preset, count, distractors=self.distractor_types() or None,
+                                               variant=variant, on_scene=advance)
         save_episodes(path, episodes, meta)
         return episodes
 
@@ -139,7 +144,11 @@ class TaskRuntime:
                 preset, split, index = parse_scene_id(scene_id)
                 self._navigation_scenes[scene_id] = navigation_scene(split, index, preset)
             return self._navigation_scenes[scene_id]
-        self.scenes[scene_id] = load_scene_by_id(scene_id)
+        preset, split, index = parse_scene_id(scene_id)
+        built = scene_cache_path(split, index, preset).exists()
+        with contextlib.nullcontext() if built else stage(f"building scene {scene_id} with its views (first use; "
+                                                           "cached after)"):
+            self.scenes[scene_id] = load_scene_by_id(scene_id)
         return self.scenes[scene_id]
 
     def rir(self, key) -> object:

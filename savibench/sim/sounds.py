@@ -37,6 +37,7 @@ from scipy import signal
 from scipy.io import wavfile
 
 from savibench.errors import SavibenchError, unknown
+from savibench.progress import stage
 from savibench.sim.cache import atomic_write_bytes, cache_dir
 from savibench.sim.category_sounds import CATEGORY_SOUNDS
 from savibench.sim.distractor_sounds import DISTRACTOR_FAMILIES, VARIANTS
@@ -324,7 +325,9 @@ def _cached_synthetic_bank(root: Path, seed: int) -> SoundBank:
     if manifest is not None:
         warnings.warn(f"sound bank cache {root} is incomplete or corrupt; rebuilding it", stacklevel=3)
     # In-process: first use may come from a script without a __main__ guard, which spawned workers re-run.
-    return build_sound_bank(seed, workers=1)
+    jobs = len(CATEGORIES) + len(DISTRACTOR_FAMILIES)
+    with stage(f"synthesising the sound bank, seed {seed} (first use; cached after)", jobs) as advance:
+        return build_sound_bank(seed, progress=advance, workers=1)
 
 
 def load_sound_bank(path: str | Path | None = None, seed: int = 0) -> SoundBank:
