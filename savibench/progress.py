@@ -1,8 +1,8 @@
 """Progress of long work, shown the same way by every long command.
 
 On a terminal it is a live rich bar. Anywhere else (a log file, ``nohup``, a batch system, a pipe)
-a live bar prints nothing until it ends, so the same display writes plain lines instead: one when a
-task starts, one at most every :data:`LOG_EVERY_SECONDS` while it runs, one when it finishes::
+a live bar prints nothing until it ends, so the same display writes plain lines instead: one at a
+task's first change, one at most every :data:`LOG_EVERY_SECONDS` while it runs, one when it finishes::
 
     [12:00:03] generating 1000 unheard episodes on the cpu test scenes: 0/15
     [12:00:13] generating 1000 unheard episodes on the cpu test scenes: 9/15 (10 s)
@@ -55,15 +55,8 @@ class LoggedProgress(Progress):
         self._logged: dict[TaskID, float] = {}
         super().__init__(*columns, console=console, disable=disable or self.plain)
 
-    def add_task(self, description: str, start: bool = True, total: float | None = 100.0, completed: int = 0,
-                 visible: bool = True, **fields) -> TaskID:
-        """Add a task (rich's signature); in plain mode its first line is printed at once."""
-        task = super().add_task(description, start, total, completed, visible, **fields)
-        self._log(task, force=True)
-        return task
-
     def update(self, task_id: TaskID, **changes) -> None:
-        """Change a task (rich's keywords); in plain mode a line follows if one is due."""
+        """Change a task (rich's keywords); in plain mode a line follows if one is due (the first at once)."""
         super().update(task_id, **changes)
         self._log(task_id)
 
@@ -125,6 +118,7 @@ def stage(description: str, total: int | None = None) -> Iterator[Callable[..., 
         return
     display = _open[-1]
     task = display.add_task(description, total=total)
+    display.update(task)  # its first line, in a log
     try:
         yield lambda *ignored: display.advance(task)
         display.finish(task)

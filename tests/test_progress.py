@@ -26,6 +26,7 @@ def test_a_display_in_a_log_prints_a_line_at_the_start_at_most_every_interval_an
     monkeypatch.setattr(progress_module, "_clock", lambda: next(clock))
     with progress(console) as bar:
         task = bar.add_task("building cpu test scenes", total=15)
+        bar.update(task)
         for _ in range(15):
             bar.advance(task)
     lines = out.getvalue().splitlines()
