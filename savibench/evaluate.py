@@ -7,7 +7,8 @@ or resuming. The evaluator computes only the observations the agent declares. *P
 an evaluator option recorded in the results, never hidden inside an agent. So is an *ablation*:
 observations the agent reads replaced by zeros (``ablated``; for the spectrogram that is silence),
 to ask whether an agent uses them; such results say so and cannot go on a leaderboard. A run writes its partial
-results atomically as it goes and resumes from them without repeating or losing episodes.
+results atomically as it goes (and once more when interrupted, so every finished episode is kept) and
+resumes from them without repeating or losing episodes.
 """
 
 from __future__ import annotations
