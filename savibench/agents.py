@@ -57,7 +57,10 @@ import difflib
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 
+import numpy as np
+
 from savibench.errors import SavibenchError
+from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
 
 GROUP = "savibench.agents"
 REQUIRED_ATTRIBUTES = ("name", "version", "observation_keys", "privileged_keys")
@@ -139,3 +142,20 @@ def make_agent(cls: type, checkpoint: str | None = None):
 def load_agent(name: str, checkpoint: str | None = None):
     """Instantiate agent ``name``; ``checkpoint`` None means its shipped checkpoint, if any."""
     return make_agent(get_plugin(name).load(), checkpoint)
+
+
+def agent_actions(agent, returned, slots: list[int]) -> np.ndarray:
+    """What ``agent.act`` returned for ``slots`` as int64 actions, or a one-line error naming the agent,
+    the slot and the value (a NaN would otherwise become action -9223372036854775808)."""
+    actions = np.asarray(returned).reshape(-1)
+    if actions.shape[0] != len(slots):
+        raise SavibenchError(f"agent {agent.name!r} returned {actions.shape[0]} actions for {len(slots)} env slots; "
+                             "act must return one per slot it is given.")
+    numeric = actions.dtype.kind in "biuf"
+    valid = np.isin(actions, (STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT)) if numeric else np.zeros(len(slots), bool)
+    if not valid.all():
+        k = int(np.flatnonzero(~valid)[0])
+        value = actions[k].item() if numeric else actions[k]
+        raise SavibenchError(f"agent {agent.name!r} returned action {value!r} for env slot {slots[k]}; act must "
+                             "return integers: 0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT.")
+    return actions.astype(np.int64)

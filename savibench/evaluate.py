@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from savibench import __version__
-from savibench.agents import get_plugin, make_agent
+from savibench.agents import agent_actions, get_plugin, make_agent
 from savibench.envs.audionav import make_batch
-from savibench.envs.core import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
+from savibench.envs.core import STOP
 from savibench.envs.runtime import TaskRuntime
 from savibench.episodes import episodes_hash
 from savibench.errors import SavibenchError, check_at_least
@@ -126,23 +126,6 @@ def _differences(file: dict, run: dict, prefix: str = "") -> list[str]:
         elif a != b:
             found.append(f"{prefix}{key}: file {a!r}, this run {b!r}")
     return found
-
-
-def agent_actions(agent, returned, slots: list[int]) -> np.ndarray:
-    """What ``agent.act`` returned for ``slots`` as int64 actions, or a one-line error naming the agent,
-    the slot and the value (a NaN would otherwise become action -9223372036854775808)."""
-    actions = np.asarray(returned).reshape(-1)
-    if actions.shape[0] != len(slots):
-        raise SavibenchError(f"agent {agent.name!r} returned {actions.shape[0]} actions for {len(slots)} env slots; "
-                             "act must return one per slot it is given.")
-    numeric = actions.dtype.kind in "biuf"
-    valid = np.isin(actions, (STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT)) if numeric else np.zeros(len(slots), bool)
-    if not valid.all():
-        k = int(np.flatnonzero(~valid)[0])
-        value = actions[k].item() if numeric else actions[k]
-        raise SavibenchError(f"agent {agent.name!r} returned action {value!r} for env slot {slots[k]}; act must "
-                             "return integers: 0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT.")
-    return actions.astype(np.int64)
 
 
 def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect_stopping: bool, num_envs: int,
