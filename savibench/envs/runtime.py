@@ -37,15 +37,6 @@ from savibench.sim.sounds import SoundBank, load_sound_bank
 from savibench.tasks import Task, load_task
 
 
-def episodes_cache_key(variant: str, distractors: list[str], count: int) -> str:
-    """The episode-cache variant of ``count`` generated episodes: distractor episodes draw their
-    distractor from ``distractors``, so a bank with other distractor names gets its own file."""
-    if not distractors:
-        return f"{variant}-{count}"
-    names = hashlib.sha256("\n".join(sorted(distractors)).encode()).hexdigest()[:8]
-    return f"{variant}-{names}-{count}"
-
-
 class TaskRuntime:
     """Episodes, scenes, clips and RIRs of one task on one split."""
 
@@ -195,3 +186,12 @@ class TaskRuntime:
         if self.task.attacker == "none":
             return None
         return ScriptedAttacker(self.distractor_types(), self.distractor_clip)
+
+
+def episodes_cache_key(variant: str, distractors: list[str], count: int) -> str:
+    """The episode-cache variant of ``count`` generated episodes: distractor episodes draw their
+    distractor from ``distractors``, so a bank with other distractor names gets its own file."""
+    if not distractors:
+        return f"{variant}-{count}"
+    names = hashlib.sha256("\n".join(sorted(distractors)).encode()).hexdigest()[:8]
+    return f"{variant}-{names}-{count}"
