@@ -55,6 +55,13 @@ class LoggedProgress(Progress):
         self._logged: dict[TaskID, float] = {}
         super().__init__(*columns, console=console, disable=disable or self.plain)
 
+    def add_task(self, description: str, start: bool = True, total: float | None = 100.0, completed: int = 0,
+                 visible: bool = True, **fields) -> TaskID:
+        """Add a task (rich's signature). Fields the other tasks have default to "", so a library stage can
+        join a command's display whose columns show the command's own fields."""
+        known = {name: "" for task in self._tasks.values() for name in task.fields}
+        return super().add_task(description, start, total, completed, visible, **{**known, **fields})
+
     def update(self, task_id: TaskID, **changes) -> None:
         """Change a task (rich's keywords); in plain mode a line follows if one is due (the first at once)."""
         super().update(task_id, **changes)

@@ -71,3 +71,16 @@ def test_scenes_build_and_eval_print_plain_lines_when_not_on_a_terminal(tmp_path
                                          "--out", str(tmp_path / "r.json")])
     assert evaluated.exit_code == 0, evaluated.output
     assert re.search(LINE + r"random on unheard: 2/2, rate [\d.]+ (ep/s|s/ep), success [\d.]+%, done", evaluated.output)
+
+
+def test_a_stage_joins_a_terminal_display_whose_columns_read_the_commands_fields():
+    from rich.progress import TextColumn
+
+    out = io.StringIO()
+    console = Console(file=out, force_terminal=True, width=120)
+    # Without defaults for its fields, rendering the stage's row raised KeyError: 'rate'.
+    with progress(console, TextColumn("{task.description}"), TextColumn("{task.fields[rate]}")) as bar:
+        bar.add_task("chen on unheard", total=3, rate="2.0 ep/s")
+        with stage("building scene cpu-test-00 with its views"):
+            bar.refresh()
+    assert "building scene cpu-test-00" in out.getvalue() and "2.0 ep/s" in out.getvalue()
