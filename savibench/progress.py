@@ -4,9 +4,9 @@ On a terminal it is a live rich bar. Anywhere else (a log file, ``nohup``, a bat
 a live bar prints nothing until it ends, so the same display writes plain lines instead: one at a
 task's first change, one at most every :data:`LOG_EVERY_SECONDS` while it runs, one when it finishes::
 
-    [12:00:03] generating 1000 unheard episodes on the cpu test scenes: 0/15
-    [12:00:13] generating 1000 unheard episodes on the cpu test scenes: 9/15 (10 s)
-    [12:00:19] generating 1000 unheard episodes on the cpu test scenes: 15/15, done (16 s)
+    [12:00:03] generating 1000 unheard episodes (cpu test, first use): 0/15
+    [12:00:13] generating 1000 unheard episodes (cpu test, first use): 9/15 (10 s)
+    [12:00:19] generating 1000 unheard episodes (cpu test, first use): 15/15, done (16 s)
 
 Commands open a display with :func:`progress`. Work deep inside the library that a command does not
 know about (episodes generated and scenes built on first use) reports through :func:`stage`, which

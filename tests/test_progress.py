@@ -58,8 +58,7 @@ def test_first_use_episode_generation_reports_inside_a_command(monkeypatch, tmp_
     console, out = _log_console()
     with progress(console):
         TaskRuntime("unheard", episode_count=15)
-    assert "generating 15 unheard episodes on the cpu test scenes (first use; cached after): 15/15, done" in \
-        out.getvalue()
+    assert "generating 15 unheard episodes (cpu test, first use): 15/15, done" in out.getvalue()
 
 
 # Before the fix a rich bar on a non-terminal printed no progress lines at all: these fail.
@@ -81,6 +80,6 @@ def test_a_stage_joins_a_terminal_display_whose_columns_read_the_commands_fields
     # Without defaults for its fields, rendering the stage's row raised KeyError: 'rate'.
     with progress(console, TextColumn("{task.description}"), TextColumn("{task.fields[rate]}")) as bar:
         bar.add_task("chen on unheard", total=3, rate="2.0 ep/s")
-        with stage("building scene cpu-test-00 with its views"):
+        with stage("building scene cpu-test-00 (first use)"):
             bar.refresh()
     assert "building scene cpu-test-00" in out.getvalue() and "2.0 ep/s" in out.getvalue()

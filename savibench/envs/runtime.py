@@ -90,8 +90,8 @@ class TaskRuntime:
         if path.exists():
             return load_episodes(path)[0]
         scenes = min(count, SPLIT_SIZES[self.split])
-        with stage(f"generating {count} {self.task.name} episodes on the {preset} {self.split} scenes "
-                   "(first use; cached after)", scenes) as advance:
+        with stage(f"generating {count} {self.task.name} episodes ({preset} {self.split}, first use)",
+                   scenes) as advance:
             episodes, meta = generate_episodes(self.split, preset, count, distractors=self.distractor_types() or None,
                                                variant=variant, on_scene=advance)
         save_episodes(path, episodes, meta)
@@ -137,8 +137,7 @@ class TaskRuntime:
             return self._navigation_scenes[scene_id]
         preset, split, index = parse_scene_id(scene_id)
         built = scene_cache_path(split, index, preset).exists()
-        with contextlib.nullcontext() if built else stage(f"building scene {scene_id} with its views (first use; "
-                                                           "cached after)"):
+        with contextlib.nullcontext() if built else stage(f"building scene {scene_id} (first use)"):
             self.scenes[scene_id] = load_scene_by_id(scene_id)
         return self.scenes[scene_id]
 

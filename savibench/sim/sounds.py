@@ -326,7 +326,7 @@ def _cached_synthetic_bank(root: Path, seed: int) -> SoundBank:
         warnings.warn(f"sound bank cache {root} is incomplete or corrupt; rebuilding it", stacklevel=3)
     # In-process: first use may come from a script without a __main__ guard, which spawned workers re-run.
     jobs = len(CATEGORIES) + len(DISTRACTOR_FAMILIES)
-    with stage(f"synthesising the sound bank, seed {seed} (first use; cached after)", jobs) as advance:
+    with stage(f"synthesising sound bank seed {seed} (first use)", jobs) as advance:
         return build_sound_bank(seed, progress=advance, workers=1)
 
 
