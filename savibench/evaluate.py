@@ -7,7 +7,8 @@ or resuming. The evaluator computes only the observations the agent declares. *P
 an evaluator option recorded in the results, never hidden inside an agent. So is an *ablation*:
 observations the agent reads replaced by zeros (``ablated``; for the spectrogram that is silence),
 to ask whether an agent uses them; such results say so and cannot go on a leaderboard. A run writes its partial
-results atomically as it goes and resumes from them without repeating or losing episodes.
+results atomically as it goes (and once more when interrupted, so every finished episode is kept) and
+resumes from them without repeating or losing episodes.
 """
 
 from __future__ import annotations
@@ -24,11 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from savibench import __version__
-from savibench.agents import get_plugin
+from savibench.agents import agent_actions, get_plugin, make_agent
 from savibench.envs.audionav import make_batch
 from savibench.envs.runtime import TaskRuntime
 from savibench.episodes import episodes_hash
-from savibench.errors import SavibenchError
+from savibench.errors import SavibenchError, check_at_least
 from savibench.metrics import aggregate, episode_metrics
 from savibench.planning import stop_on_view_points
 from savibench.results import SCHEMA_VERSION, load_results, save_results
@@ -97,17 +98,34 @@ def _acoustics_version() -> str:
     return str(getattr(acoustics, "ACOUSTICS_VERSION", "unknown"))
 
 
-def _resume(out: Path | None, header: dict) -> dict[str, dict]:
-    """Records already finished by an earlier run with the same configuration."""
-    if out is None or not out.exists():
+_RESUME_KEYS = ("agent", "task", "split", "seed", "perfect_stopping", "dataset", "ablated_observations")
+
+
+def _resume(out: Path | None, header: dict, overwrite: bool = False) -> dict[str, dict]:
+    """Records already finished by an earlier run with the same configuration (none with ``overwrite``)."""
+    if out is None or not out.exists() or overwrite:
         return {}
     old = load_results(out)
     old["agent"] = {"checkpoint_shipped": False, **old["agent"]}  # files written before the field existed
-    same = all(old.get(k) == header.get(k) for k in ("agent", "task", "split", "seed", "perfect_stopping",
-                                                       "dataset", "ablated_observations"))
-    if not same:
-        raise SavibenchError(f"{out} holds results of a different evaluation; choose another --out or delete it.")
+    differences = _differences({k: old.get(k) for k in _RESUME_KEYS}, {k: header.get(k) for k in _RESUME_KEYS})
+    if differences:
+        hint = " (another --episodes or episode list)" if "dataset.episodes_hash" in differences[0] else ""
+        raise SavibenchError(f"{out} holds results of a different evaluation ({len(old['episodes'])} episodes; "
+                             f"{'; '.join(differences[:3])}{hint}); choose another --out, or pass --overwrite to "
+                             "replace it.")
     return {r["episode_id"]: r for r in old["episodes"]}
+
+
+def _differences(file: dict, run: dict, prefix: str = "") -> list[str]:
+    """``key: file A, this run B`` for every leaf where two headers differ (nested dicts by dotted key)."""
+    found = []
+    for key in sorted(set(file) | set(run)):
+        a, b = file.get(key), run.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            found += _differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            found.append(f"{prefix}{key}: file {a!r}, this run {b!r}")
+    return found
 
 
 def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect_stopping: bool, num_envs: int,
@@ -137,7 +155,7 @@ def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect
         observations.update({key: np.zeros_like(observations[key]) for key in ablated})
         infos = [batch.info(i)["privileged"] for i in active]
         privileged = [{k: info[k] for k in agent.privileged_keys} for info in infos]
-        actions = np.asarray(agent.act(active, observations, privileged), dtype=np.int64).reshape(-1)
+        actions = agent_actions(agent, agent.act(active, observations, privileged), active)
         actions = stop_on_view_points(actions, [info["on_view_point"] for info in infos], perfect_stopping)
         _, terminated, truncated, step_infos = batch.step(actions, active)
         still = []
@@ -153,22 +171,28 @@ def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect
 
 
 def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[[dict], None] | None = None,
-             rank: int = 0, world_size: int = 1, on_start: Callable[[int], None] | None = None) -> dict:
+             rank: int = 0, world_size: int = 1, on_start: Callable[[int], None] | None = None,
+             overwrite: bool = False) -> dict:
     """Evaluate an agent on a task; returns the results dict (and writes it to ``out`` if given).
+
+    An existing ``out`` of the same configuration is resumed; of another, refused naming what
+    differs, unless ``overwrite`` (start afresh and replace it).
 
     ``on_start(n)`` is told how many episodes this rank will report, ``on_progress(record)`` gets
     each finished episode (resumed ones first). With ``world_size`` > 1 (torch.distributed
     initialised), rank r plays episodes r, r + W, ... and rank 0 writes the merged file.
     """
     started = time.perf_counter()
+    check_at_least("--envs", config.num_envs, 1, "it is how many episodes are stepped together")
+    check_at_least("--seed", config.seed, 0, "evaluation seeds are non-negative")
     plugin = get_plugin(config.agent)
-    agent = plugin.load()(checkpoint=config.checkpoint)
+    agent = make_agent(plugin.load(), config.checkpoint)
     runtime = TaskRuntime(config.task, sound_bank=config.sound_bank)
-    episodes = runtime.episodes[: config.num_episodes] if config.num_episodes else runtime.episodes
+    episodes = _chosen_episodes(runtime, config.num_episodes)
     header = _header(config, runtime, agent, plugin, episodes)
     mine = episodes[rank::world_size]
     part = out.with_name(f"{out.name}.rank{rank}") if out is not None and world_size > 1 else out
-    records = _resume(part, header)
+    records = _resume(part, header, overwrite)
     order = {e.episode_id: k for k, e in enumerate(episodes)}
     last_save = [time.perf_counter()]
 
@@ -193,15 +217,30 @@ def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[
     todo = [e for e in mine if e.episode_id not in records]
     if on_start:
         on_start(len(mine))
-    for record in list(records.values()):
-        if on_progress:
-            on_progress(record)
-    run_episodes(agent, runtime, todo, config.seed, config.perfect_stopping, config.num_envs, on_record,
-                 tuple(config.ablated))
+    resumed = len(records)
+    try:
+        for record in list(records.values()):
+            if on_progress:
+                on_progress(record)
+        run_episodes(agent, runtime, todo, config.seed, config.perfect_stopping, config.num_envs, on_record,
+                     tuple(config.ablated))
+    except BaseException:  # Ctrl-C or an error: keep every episode finished so far, then stop
+        if len(records) > resumed:
+            write(complete=False)
+        raise
     results = write(complete=True)
     if world_size > 1:
         results = _merge_ranks(results, order, config, out, started, rank)
     return results
+
+
+def _chosen_episodes(runtime: TaskRuntime, count: int | None) -> list:
+    """The first ``count`` episodes of the task (all of them for None), or a one-line error."""
+    available = len(runtime.episodes)
+    if count is not None and not 1 <= count <= available:
+        raise SavibenchError(f"--episodes {count} is out of range: task {runtime.task.name!r} has {available} "
+                             f"episodes; give 1..{available}, or leave --episodes out to evaluate all of them.")
+    return runtime.episodes[:count]
 
 
 def _empty_aggregate() -> dict:

@@ -221,3 +221,109 @@ def test_ctrl_c_in_a_command_says_that_finished_work_is_kept(monkeypatch, capsys
         main()
     assert exit_info.value.code == 130
     assert "interrupted; finished work is kept" in capsys.readouterr().err
+
+
+class _Declaring:
+    """A plugin's agent class with settable privileged keys and actions."""
+
+    name, version = "peeker", "0"
+    observation_keys, privileged_keys = (), ("goal_distance",)
+    action = 1
+
+    def __init__(self, checkpoint=None):
+        pass
+
+    def begin_episode(self, env_index, seed):
+        pass
+
+    def act(self, env_indices, observations, privileged):
+        return [self.action] * len(env_indices)
+
+
+class _EntryPoint:
+    """Stands in for an importlib EntryPoint whose import gives ``cls``."""
+
+    def __init__(self, cls):
+        self.cls = cls
+
+    def load(self):
+        return self.cls
+
+
+def test_an_unknown_privileged_key_is_one_line_naming_the_plugin_and_the_key(monkeypatch):
+    import savibench.agents as agents
+
+    # Before the fix this was a KeyError traceback from run_episodes, after the first reset.
+    plugin = agents.AgentPlugin("peeker", "peeker-dist", "0.1", _EntryPoint(_Declaring))
+    monkeypatch.setattr(agents, "find_agents", lambda: {"peeker": plugin})
+    with pytest.raises(SavibenchError, match="failed to load agent peeker from peeker-dist: declares privileged key "
+                                             "'goal_distance'.*did you mean 'geodesic_distance'"):
+        evaluate(EvalConfig(task="unheard", agent="peeker", num_episodes=1))
+
+
+def test_the_declarable_privileged_keys_are_the_envs():
+    from savibench.agents import PRIVILEGED_KEYS
+    from savibench.envs.audionav import make_batch
+    from savibench.envs.runtime import TaskRuntime
+
+    runtime = TaskRuntime("unheard", episode_count=EPISODES)
+    batch = make_batch(runtime, 1, ())
+    batch.reset_env(0, runtime.episodes[0])
+    assert sorted(batch.info(0)["privileged"]) == sorted(PRIVILEGED_KEYS)
+
+
+@pytest.mark.parametrize("action", [float("nan"), 7, 1.5])
+def test_a_bad_action_names_the_agent_and_the_value(action):
+    from savibench.envs.runtime import TaskRuntime
+
+    # Before the fix a NaN reached the env as action -9223372036854775808 (and 1.5 silently became 1).
+    agent = _Declaring()
+    agent.privileged_keys, agent.action = (), action
+    runtime = TaskRuntime("unheard", episode_count=EPISODES)
+    with pytest.raises(SavibenchError, match=f"agent 'peeker' returned action {action!r} for env slot 0; act must "
+                                             "return integers"):
+        evaluate_module.run_episodes(agent, runtime, runtime.episodes[:1], 0, False, 1, lambda r: None)
+
+
+def test_an_agent_without_weights_refuses_a_checkpoint(tmp_path):
+    # Before the fix README.md was accepted and recorded as the random agent's checkpoint.
+    with pytest.raises(SavibenchError, match="agent 'random' reads no checkpoint .* leave --checkpoint out"):
+        evaluate(EvalConfig(task="unheard", agent="random", checkpoint="README.md", num_episodes=1),
+                 tmp_path / "r.json")
+    assert not (tmp_path / "r.json").exists()
+
+
+def test_a_different_evaluation_in_out_names_what_differs_and_overwrite_replaces_it(tmp_path):
+    from typer.testing import CliRunner
+
+    from savibench.cli import app
+
+    # Before the fix: "... holds results of a different evaluation; choose another --out or delete it."
+    out = tmp_path / "results.json"
+    base = ["eval", "--agent", "random", "--perfect-stopping", "--envs", "2", "--out", str(out)]
+    assert CliRunner().invoke(app, [*base, "--episodes", "2"]).exit_code == 0
+    refused = CliRunner().invoke(app, [*base, "--episodes", "3", "--seed", "4"])
+    message = str(refused.exception)
+    assert isinstance(refused.exception, SavibenchError) and "\n" not in message
+    assert "dataset.episodes_hash: file '" in message and "seed: file 0, this run 4" in message
+    assert "choose another --out, or pass --overwrite" in message
+    replaced = CliRunner().invoke(app, [*base, "--episodes", "3", "--seed", "4", "--overwrite"])
+    assert replaced.exit_code == 0, replaced.output
+    assert len(load_results(out)["episodes"]) == 3 and load_results(out)["seed"] == 4
+
+
+def test_ctrl_c_keeps_every_finished_episode(tmp_path):
+    # Before the fix only the last periodic save (every 5 s) reached the disk: here none of the 3.
+    config = EvalConfig(task="unheard", agent="random", num_episodes=6, perfect_stopping=True, num_envs=2)
+    seen = []
+
+    def interrupt(record):
+        seen.append(record["episode_id"])
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    out = tmp_path / "partial.json"
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(config, out, on_progress=interrupt)
+    partial = load_results(out)
+    assert [r["episode_id"] for r in partial["episodes"]] == sorted(seen) and not partial["complete"]
