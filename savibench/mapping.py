@@ -1,0 +1,292 @@
+"""The agent's own map and planner: an occupancy grid built from depth, and shortest paths over the lattice
+of poses the agent can take. Shared by the planner agents (Gan et al., the planner diagnostics) and AV-WaN.
+
+Everything here is in the episode-start frame of the ``pose`` observation (forward, rightward, in metres;
+heading in radians, positive to the left; see :mod:`savibench.goal_estimate`) and uses only what the agent
+senses: its depth view and its pose. It never reads the scene's navigation graph.
+
+*The map* (:class:`OccupancyMap`): a square grid of ``cell_size`` cells (0.1 m, AV-WaN's resolution) centred
+on the start pose. Each depth pixel is back-projected through the camera (``EAR_HEIGHT`` above the floor,
+``HFOV_DEGREES`` horizontal field of view, square pixels, z-depth normalised over ``MAX_DEPTH``, as
+:mod:`savibench.sim.render` draws it); pixels at the far limit saw nothing and are skipped. A point lower
+than 2.0 m explores its cell; one between 0.5 and 2.0 m high also makes it an obstacle (AV-WaN's thresholds:
+the floor and low things are free, a door's lintel at 2.1 m is not in the way). Cells only ever gain
+information: the homes do not change during an episode.
+
+*The planner* (:class:`LatticePlanner`): FORWARD moves 1 m and turns are quarter turns, so the agent always
+stands on a 1 m lattice of (node, heading) states rooted at its start pose. A move between two nodes is
+blocked where the map has an obstacle cell within ``clearance`` of the segment between them (the agent's
+radius less half a cell, so a wall's face 0.45 m from a node does not block the moves along it), or where
+the agent already bumped into something making that move; unexplored cells count as free. Shortest paths
+are scipy's Dijkstra over the states, a move costing 1 (metres, as SPL counts them) and a turn
+``TURN_COST``, so that of the shortest paths the one with the fewest turns is taken. The graph is cut to
+the box around everything mapped, visited and aimed at, plus a margin: beyond it everything is unexplored
+and free, so no shortest path needs to leave it.
+
+:class:`Navigator` puts the two together for one episode: map the view, notice a collision (a FORWARD that
+left the pose unchanged), replan, and return the first action towards a goal point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from savibench.errors import SavibenchError
+from savibench.goal_estimate import heading_rotation
+from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
+from savibench.sim.navgrid import AGENT_RADIUS
+from savibench.sim.render import HFOV_DEGREES, MAX_DEPTH
+from savibench.sim.types import EAR_HEIGHT
+
+CELL_SIZE = 0.1  # m
+MAP_HALF_EXTENT = 50.0  # m from the start pose to the map's edge: room for the largest preset's homes
+OBSTACLE_HEIGHTS = (0.5, 2.0)  # m: a point this high is an obstacle; one below the top explores its cell
+UNEXPLORED, FREE, OBSTACLE = 0, 1, 2  # cell states of OccupancyMap.states and the egocentric crops
+TURN_COST = 0.01  # a turn's cost against a 1 m move: it only breaks ties between paths of equal length
+LATTICE_STEPS = np.array([[1, 0], [0, -1], [-1, 0], [0, 1]])  # node offset of FORWARD, per quarter turn left
+BOX_MARGIN = 2  # nodes of free lattice kept around the planning box
+
+
+def depth_points(depth: np.ndarray) -> np.ndarray:
+    """A depth view (H, W) or (H, W, 1), normalised to [0, 1] -> (K, 3) [forward, rightward, height] in metres
+    of the surface points it saw, relative to the floor under the camera; far-limit pixels are left out."""
+    depth = np.asarray(depth, dtype=np.float64)
+    depth = depth[..., 0] if depth.ndim == 3 else depth
+    if depth.ndim != 2 or depth.shape[0] != depth.shape[1]:
+        raise SavibenchError(f"a depth view must be square (H, W) or (H, W, 1), got shape {depth.shape}.")
+    size = depth.shape[0]
+    coords = (2 * (np.arange(size) + 0.5) / size - 1) * np.tan(np.radians(HFOV_DEGREES) / 2)
+    right, up = np.meshgrid(coords, -coords)  # as the renderer's camera rays: +up at the top row
+    forward = depth * MAX_DEPTH
+    seen = (depth > 0) & (depth < 1)
+    return np.stack([forward[seen], (forward * right)[seen], EAR_HEIGHT + (forward * up)[seen]], axis=1)
+
+
+def lattice_pose(pose: np.ndarray) -> tuple[int, int, int]:
+    """A ``pose`` observation -> its lattice state (forward node, rightward node, quarter turns left mod 4)."""
+    return int(np.rint(pose[0])), int(np.rint(pose[1])), int(np.rint(pose[2] / (np.pi / 2))) % 4
+
+
+class OccupancyMap:
+    """The allocentric occupancy grid of one episode, in the start frame; cell (a, b) is centred at
+    forward ``(a - centre) * cell_size`` and rightward ``(b - centre) * cell_size``."""
+
+    def __init__(self, half_extent: float = MAP_HALF_EXTENT, cell_size: float = CELL_SIZE):
+        cells_per_metre = 1.0 / cell_size
+        if cell_size <= 0 or abs(cells_per_metre - round(cells_per_metre)) > 1e-9:
+            raise SavibenchError(f"the map's cell size must divide 1 m, got {cell_size} m (try 0.1, 0.2 or 0.25).")
+        self.cell_size = cell_size
+        self.cells_per_metre = round(cells_per_metre)
+        self.centre = round(half_extent / cell_size)
+        self.size = 2 * self.centre + 1
+        self.explored = np.zeros((self.size, self.size), dtype=bool)
+        self.obstacle = np.zeros((self.size, self.size), dtype=bool)
+        self.bounds: tuple[int, int, int, int] | None = None  # explored cells' (a min, a max, b min, b max)
+
+    def cells(self, points: np.ndarray) -> np.ndarray:
+        """(K, 2) start-frame points in metres -> (K, 2) int cell indices (possibly outside the grid)."""
+        return np.rint(np.asarray(points) / self.cell_size).astype(np.int64) + self.centre
+
+    def add_view(self, depth: np.ndarray, pose: np.ndarray) -> None:
+        """Project one depth view, seen from ``pose`` (4,), into the map."""
+        points = depth_points(depth)
+        low, high = OBSTACLE_HEIGHTS
+        points = points[points[:, 2] < high]
+        pose = np.asarray(pose, dtype=np.float64)
+        where = pose[:2] + points[:, :2] @ heading_rotation(pose[2:3])[0].T
+        cells = self.cells(where)
+        inside = ((cells >= 0) & (cells < self.size)).all(axis=1)
+        cells, blocking = cells[inside], points[inside, 2] > low
+        if len(cells) == 0:
+            return
+        self.explored[cells[:, 0], cells[:, 1]] = True
+        self.obstacle[cells[blocking, 0], cells[blocking, 1]] = True
+        low_corner, high_corner = cells.min(axis=0), cells.max(axis=0)
+        if self.bounds is not None:
+            low_corner = np.minimum(low_corner, self.bounds[::2])
+            high_corner = np.maximum(high_corner, self.bounds[1::2])
+        self.bounds = (int(low_corner[0]), int(high_corner[0]), int(low_corner[1]), int(high_corner[1]))
+
+    def states(self) -> np.ndarray:
+        """(size, size) int8: UNEXPLORED, FREE or OBSTACLE per cell."""
+        return np.where(self.obstacle, OBSTACLE, np.where(self.explored, FREE, UNEXPLORED)).astype(np.int8)
+
+    def egocentric_crop(self, pose: np.ndarray, size: int) -> np.ndarray:
+        """(size, size) int8 cell states around the agent at ``pose``, turned to its heading: the agent sits
+        in cell (size // 2, size // 2) facing row 0, with its right towards the last column (AV-WaN's policy
+        input). Cells beyond the map are UNEXPLORED."""
+        if size < 1:
+            raise SavibenchError(f"a crop needs a size of at least 1 cell, got {size}.")
+        pose = np.asarray(pose, dtype=np.float64)
+        quarter_turns = np.rint(pose[2] / (np.pi / 2)) * (np.pi / 2)  # exact quarter turns: no resampling
+        ahead, right = np.meshgrid(size // 2 - np.arange(size), np.arange(size) - size // 2, indexing="ij")
+        offsets = np.stack([ahead.ravel(), right.ravel()], axis=1) * self.cell_size
+        cells = self.cells(pose[:2] + offsets @ heading_rotation(np.array([quarter_turns]))[0].T)
+        inside = ((cells >= 0) & (cells < self.size)).all(axis=1)
+        crop = np.full(size * size, UNEXPLORED, dtype=np.int8)
+        a, b = cells[inside, 0], cells[inside, 1]
+        crop[inside] = np.where(self.obstacle[a, b], OBSTACLE, np.where(self.explored[a, b], FREE, UNEXPLORED))
+        return crop.reshape(size, size)
+
+
+@dataclass
+class Plan:
+    """One planning result: the first action, the snapped goal node and the path of lattice states."""
+
+    action: int  # MOVE_FORWARD, TURN_LEFT or TURN_RIGHT; STOP when the agent stands on the goal node
+    goal_node: tuple[int, int]  # the reachable node nearest the goal point
+    path: list[tuple[int, int, int]] = field(default_factory=list)  # (node f, node r, quarter turns), from here
+    length: float = 0.0  # metres of the path
+
+
+class LatticePlanner:
+    """Shortest paths over the 1 m pose lattice of one episode, on an :class:`OccupancyMap`."""
+
+    def __init__(self, occupancy: OccupancyMap, clearance: float = AGENT_RADIUS):
+        self.map = occupancy
+        self.band = int(np.floor((clearance - occupancy.cell_size / 2) / occupancy.cell_size + 1e-9))
+        self.reach = (occupancy.centre - self.band) // occupancy.cells_per_metre - 1  # nodes -reach..reach fit
+        self.collided: set[tuple[int, int, int]] = set()  # (node f, node r, direction) moves that bumped
+        self.visited: tuple[int, int, int, int] | None = None  # (f min, f max, r min, r max) of planned-from nodes
+
+    def record_collision(self, node: tuple[int, int], direction: int) -> None:
+        """A FORWARD from ``node`` along ``direction`` (quarter turns left) did not move: never plan it
+        again, in either direction."""
+        step = LATTICE_STEPS[direction % 4]
+        self.collided.add((node[0], node[1], direction % 4))
+        self.collided.add((node[0] + int(step[0]), node[1] + int(step[1]), (direction + 2) % 4))
+
+    def plan(self, pose: np.ndarray, goal_point: np.ndarray, tolerance: float = 0.0) -> Plan:
+        """The first action of a shortest path from ``pose`` to the reachable node nearest ``goal_point``
+        (start frame, metres), the cheapest to reach of those that are nearest; with a ``tolerance`` (m), the
+        cheapest to reach of the reachable nodes at most that much farther from the point than the nearest."""
+        f, r, heading = lattice_pose(pose)
+        if max(abs(f), abs(r)) > self.reach:
+            raise SavibenchError(f"pose ({f}, {r}) is beyond the map's {self.reach} m; make the map larger.")
+        self._visit(f, r)
+        box = self._box(f, r, np.asarray(goal_point, dtype=np.float64))
+        free = self._free_moves(box)  # (F, R, 4)
+        shape = free.shape
+        cost, predecessors = dijkstra(self._graph(free), indices=self._state(box, f, r, heading),
+                                      return_predecessors=True)
+        node_cost = cost.reshape(shape).min(axis=2)
+        nf, nr = np.meshgrid(np.arange(box[0], box[1] + 1), np.arange(box[2], box[3] + 1), indexing="ij")
+        miss = np.where(np.isfinite(node_cost), np.hypot(nf - goal_point[0], nr - goal_point[1]), np.inf)
+        near = miss <= miss.min() + tolerance + 1e-9  # the agent's own node is always reachable
+        gf, gr = np.unravel_index(np.lexsort((miss.ravel(), np.where(near, node_cost, np.inf).ravel()))[0], miss.shape)
+        goal_state = np.ravel_multi_index((gf, gr, int(cost.reshape(shape)[gf, gr].argmin())), shape)
+        path = self._path(predecessors, int(goal_state), shape, box)
+        action = STOP if len(path) == 1 else _action(path[0], path[1])
+        moves = sum(a[:2] != b[:2] for a, b in zip(path, path[1:], strict=False))
+        return Plan(action, (int(box[0] + gf), int(box[2] + gr)), path, float(moves))
+
+    def _visit(self, f: int, r: int) -> None:
+        v = self.visited or (f, f, r, r)
+        self.visited = (min(v[0], f), max(v[1], f), min(v[2], r), max(v[3], r))
+
+    def _box(self, f: int, r: int, goal_point: np.ndarray) -> tuple[int, int, int, int]:
+        """Node bounds (f min, f max, r min, r max) holding the map's explored cells, the visited nodes and
+        the goal point, widened by BOX_MARGIN and clipped to the map."""
+        lo = [self.visited[0], self.visited[2]]
+        hi = [self.visited[1], self.visited[3]]
+        gf, gr = np.clip(np.rint(goal_point), -self.reach, self.reach).astype(int)
+        lo, hi = [min(lo[0], gf), min(lo[1], gr)], [max(hi[0], gf), max(hi[1], gr)]
+        if self.map.bounds is not None:
+            per, c = self.map.cells_per_metre, self.map.centre
+            a0, a1, b0, b1 = self.map.bounds
+            lo = [min(lo[0], (a0 - c) // per), min(lo[1], (b0 - c) // per)]
+            hi = [max(hi[0], -((c - a1) // per)), max(hi[1], -((c - b1) // per))]
+        lo = [max(-self.reach, x - BOX_MARGIN) for x in lo]
+        hi = [min(self.reach, x + BOX_MARGIN) for x in hi]
+        return lo[0], hi[0], lo[1], hi[1]
+
+    def _free_moves(self, box: tuple[int, int, int, int]) -> np.ndarray:
+        """(F, R, 4) bool over the box's nodes: whether FORWARD along each direction may be planned."""
+        f0, f1, r0, r1 = box
+        per, c, w = self.map.cells_per_metre, self.map.centre, self.band
+        a_lo, b_lo = c + f0 * per - w, c + r0 * per - w  # the obstacle window's first cell
+        window = self.map.obstacle[a_lo:c + f1 * per + w + 1, b_lo:c + r1 * per + w + 1]
+        table = np.zeros((window.shape[0] + 1, window.shape[1] + 1), dtype=np.int32)
+        table[1:, 1:] = window.cumsum(axis=0).cumsum(axis=1)  # summed-area table: obstacles in any rectangle
+
+        def clear(a0, a1, b0, b1):  # no obstacle cell in window rows a0..a1, columns b0..b1 (inclusive)
+            return (table[a1 + 1, b1 + 1] - table[a0, b1 + 1] - table[a1 + 1, b0] + table[a0, b0]) == 0
+
+        nf, nr = np.meshgrid(np.arange(f1 - f0 + 1), np.arange(r1 - r0 + 1), indexing="ij")
+        a, b = nf * per + w, nr * per + w  # each node's cell in the window
+        # a move's swept band: from one node's cell to the next, widened by the band on every side
+        along_f = clear(a[:-1] - w, a[1:] + w, b[:-1] - w, b[:-1] + w)  # (F-1, R): node (i, j) <-> (i+1, j)
+        along_r = clear(a[:, :-1] - w, a[:, :-1] + w, b[:, :-1] - w, b[:, 1:] + w)  # (F, R-1): (i, j) <-> (i, j+1)
+        moves = np.zeros((*nf.shape, 4), dtype=bool)
+        moves[:-1, :, 0], moves[1:, :, 2] = along_f, along_f
+        moves[:, 1:, 1], moves[:, :-1, 3] = along_r, along_r
+        for cf, cr, direction in self.collided:
+            if f0 <= cf <= f1 and r0 <= cr <= r1:
+                moves[cf - f0, cr - r0, direction] = False
+        return moves
+
+    @staticmethod
+    def _graph(moves: np.ndarray) -> csr_matrix:
+        """The (node, heading) state graph: turns everywhere, FORWARD where ``moves`` allows it."""
+        shape = moves.shape
+        states = np.arange(moves.size).reshape(shape)
+        nf, nr, heading = np.indices(shape)
+        sources, targets, costs = [], [], []
+        for turn in (1, -1):  # TURN_LEFT, TURN_RIGHT
+            sources.append(states.ravel())
+            targets.append(states[nf, nr, (heading + turn) % 4].ravel())
+            costs.append(np.full(moves.size, TURN_COST))
+        steps = LATTICE_STEPS[heading[moves]]
+        sources.append(states[moves])
+        targets.append(states[nf[moves] + steps[:, 0], nr[moves] + steps[:, 1], heading[moves]])
+        costs.append(np.ones(len(steps)))
+        return csr_matrix((np.concatenate(costs), (np.concatenate(sources), np.concatenate(targets))),
+                          shape=(moves.size, moves.size))
+
+    @staticmethod
+    def _state(box: tuple[int, int, int, int], f: int, r: int, heading: int) -> int:
+        return int(np.ravel_multi_index((f - box[0], r - box[2], heading), (box[1] - box[0] + 1,
+                                                                           box[3] - box[2] + 1, 4)))
+
+    @staticmethod
+    def _path(predecessors: np.ndarray, goal_state: int, shape: tuple, box: tuple) -> list[tuple[int, int, int]]:
+        states = [goal_state]
+        while predecessors[states[-1]] >= 0:
+            states.append(int(predecessors[states[-1]]))
+        nf, nr, heading = np.unravel_index(np.array(states[::-1]), shape)
+        return [(int(box[0] + a), int(box[2] + b), int(h)) for a, b, h in zip(nf, nr, heading, strict=True)]
+
+
+def _action(here: tuple[int, int, int], there: tuple[int, int, int]) -> int:
+    """The action that takes lattice state ``here`` to the adjacent state ``there``."""
+    if here[:2] != there[:2]:
+        return MOVE_FORWARD
+    return TURN_LEFT if there[2] == (here[2] + 1) % 4 else TURN_RIGHT
+
+
+class Navigator:
+    """Map, collision memory and planner of one episode: ``step(depth, pose, goal_point)`` maps the view,
+    remembers a FORWARD that did not move, replans, and returns the :class:`Plan` whose first action it
+    expects the agent to take (an agent that overrides it may only STOP, which ends the episode)."""
+
+    def __init__(self, goal_tolerance: float = 0.0, half_extent: float = MAP_HALF_EXTENT, cell_size: float = CELL_SIZE):
+        self.map = OccupancyMap(half_extent, cell_size)
+        self.planner = LatticePlanner(self.map)
+        self.goal_tolerance = goal_tolerance  # m; see LatticePlanner.plan
+        self.collisions = 0
+        self._last: tuple[tuple[int, int, int], int] | None = None  # (lattice state, planned action) last step
+
+    def step(self, depth: np.ndarray, pose: np.ndarray, goal_point: np.ndarray) -> Plan:
+        """This step's plan towards ``goal_point`` (start frame, metres) from ``pose`` after viewing ``depth``."""
+        here = lattice_pose(pose)
+        if self._last is not None and self._last[1] == MOVE_FORWARD and self._last[0][:2] == here[:2]:
+            self.planner.record_collision(here[:2], self._last[0][2])
+            self.collisions += 1
+        self.map.add_view(depth, pose)
+        plan = self.planner.plan(pose, goal_point, self.goal_tolerance)
+        self._last = (here, plan.action)
+        return plan
