@@ -168,7 +168,7 @@ class LatticePlanner:
         if max(abs(f), abs(r)) > self.reach:
             raise SavibenchError(f"pose ({f}, {r}) is beyond the map's {self.reach} m; make the map larger.")
         self._visit(f, r)
-        box = self._box(f, r, np.asarray(goal_point, dtype=np.float64))
+        box = self._box(np.asarray(goal_point, dtype=np.float64))
         free = self._free_moves(box)  # (F, R, 4)
         shape = free.shape
         cost, predecessors = dijkstra(self._graph(free), indices=self._state(box, f, r, heading),
@@ -188,7 +188,7 @@ class LatticePlanner:
         v = self.visited or (f, f, r, r)
         self.visited = (min(v[0], f), max(v[1], f), min(v[2], r), max(v[3], r))
 
-    def _box(self, f: int, r: int, goal_point: np.ndarray) -> tuple[int, int, int, int]:
+    def _box(self, goal_point: np.ndarray) -> tuple[int, int, int, int]:
         """Node bounds (f min, f max, r min, r max) holding the map's explored cells, the visited nodes and
         the goal point, widened by BOX_MARGIN and clipped to the map."""
         lo = [self.visited[0], self.visited[2]]

@@ -75,16 +75,19 @@ def runtime():
     return TaskRuntime("unheard", episode_count=4)
 
 
-def play(agent, runtime, count: int) -> list[dict]:
+def play(agent, episodes, runtime) -> list[dict]:
     records = []
-    run_episodes(agent, runtime, runtime.episodes[:count], seed=0, perfect_stopping=False, num_envs=2,
-                 on_record=records.append)
+    run_episodes(agent, runtime, episodes, seed=0, perfect_stopping=False, num_envs=2, on_record=records.append)
     return sorted(records, key=lambda r: r["episode_id"])
 
 
 def test_both_diagnostics_find_goals_in_real_homes_and_are_deterministic(runtime):
-    told = play(PlannerAgent(), runtime, 4)
+    told = play(PlannerAgent(), runtime.episodes, runtime)
     assert sum(r["success"] for r in told) >= 2  # the true goal and a map: most goals are found
     assert all(r["actions"][-1] == STOP or len(r["actions"]) == 500 for r in told)
-    sounding = play(SoundingPlannerAgent(), runtime, 1)
-    assert [r["actions"] for r in sounding] == [r["actions"] for r in play(SoundingPlannerAgent(), runtime, 1)]
+    shortest = min(runtime.episodes, key=lambda e: e.duration)  # the most silence
+    again = {r["episode_id"]: r["actions"] for r in told}[shortest.episode_id]
+    assert len(again) > shortest.duration + 1  # it walked on in silence
+    assert play(PlannerAgent(), [shortest], runtime)[0]["actions"] == again
+    # told the exact offset once, f_λ carries it through silence without loss: the same walk
+    assert play(SoundingPlannerAgent(), [shortest], runtime)[0]["actions"] == again

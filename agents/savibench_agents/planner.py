@@ -27,7 +27,9 @@ object's true offset) and both bounds from above for Gan et al., not leaderboard
 
 - ``planner-goal``: told the true offset every step (λ = 1: the latest is kept);
 - ``planner-sounding``: told it only on steps where the target sounds (``sound_on``), carried through the
-  silence by f_λ with λ = 0.5: the geometric counterpart of ``pointgoal-sounding``.
+  silence by f_λ with λ = 0.5: the geometric counterpart of ``pointgoal-sounding``. With an exact offset and
+  an exact pose, f_λ carries the goal without loss, so this walks exactly as ``planner-goal`` does: whatever
+  separates the two measures what silence costs a learner, not geometry.
 
     savibench eval --task unheard --agent planner-goal --episodes 200 --out results-planner-goal.json
 
