@@ -23,8 +23,10 @@ are scipy's Dijkstra over the states, a move costing 1 (metres, as SPL counts th
 the box around everything mapped, visited and aimed at, plus a margin: beyond it everything is unexplored
 and free, so no shortest path needs to leave it.
 
-:class:`Navigator` puts the two together for one episode: map the view, notice a collision (a FORWARD that
-left the pose unchanged), replan, and return the first action towards a goal point.
+*The acoustic map* (:class:`AcousticMap`): AV-WaN's 1 m grid of the intensity heard at each node stood on.
+
+:class:`Navigator` puts the map and the planner together for one episode: map the view, notice a collision (a
+FORWARD that left the pose unchanged), replan, and return the first action towards a goal point.
 """
 
 from __future__ import annotations
@@ -116,20 +118,56 @@ class OccupancyMap:
         return np.where(self.obstacle, OBSTACLE, np.where(self.explored, FREE, UNEXPLORED)).astype(np.int8)
 
     def egocentric_crop(self, pose: np.ndarray, size: int) -> np.ndarray:
-        """(size, size) int8 cell states around the agent at ``pose``, turned to its heading: the agent sits
-        in cell (size // 2, size // 2) facing row 0, with its right towards the last column (AV-WaN's policy
-        input). Cells beyond the map are UNEXPLORED."""
-        if size < 1:
-            raise SavibenchError(f"a crop needs a size of at least 1 cell, got {size}.")
-        pose = np.asarray(pose, dtype=np.float64)
-        quarter_turns = np.rint(pose[2] / (np.pi / 2)) * (np.pi / 2)  # exact quarter turns: no resampling
-        ahead, right = np.meshgrid(size // 2 - np.arange(size), np.arange(size) - size // 2, indexing="ij")
-        offsets = np.stack([ahead.ravel(), right.ravel()], axis=1) * self.cell_size
-        cells = self.cells(pose[:2] + offsets @ heading_rotation(np.array([quarter_turns]))[0].T)
-        inside = ((cells >= 0) & (cells < self.size)).all(axis=1)
+        """(size, size) int8 cell states around the agent at ``pose``, turned to its heading (see
+        :func:`egocentric_cells`; AV-WaN's policy input). Cells beyond the map are UNEXPLORED."""
+        cells, inside = egocentric_cells(pose, size, self.cell_size, self.centre, self.size)
         crop = np.full(size * size, UNEXPLORED, dtype=np.int8)
         a, b = cells[inside, 0], cells[inside, 1]
         crop[inside] = np.where(self.obstacle[a, b], OBSTACLE, np.where(self.explored[a, b], FREE, UNEXPLORED))
+        return crop.reshape(size, size)
+
+
+def egocentric_cells(pose: np.ndarray, size: int, cell_size: float, centre: int, grid_size: int
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The cells of a (size, size) crop of a start-frame grid around the agent at ``pose``, turned to its
+    heading: the agent in crop cell (size // 2, size // 2) facing row 0, its right towards the last column.
+    Returns (size*size, 2) grid indices, row-major, and whether each lies on the grid."""
+    if size < 1:
+        raise SavibenchError(f"a crop needs a size of at least 1 cell, got {size}.")
+    pose = np.asarray(pose, dtype=np.float64)
+    quarter_turns = np.rint(pose[2] / (np.pi / 2)) * (np.pi / 2)  # exact quarter turns: no resampling
+    ahead, right = np.meshgrid(size // 2 - np.arange(size), np.arange(size) - size // 2, indexing="ij")
+    offsets = np.stack([ahead.ravel(), right.ravel()], axis=1) * cell_size
+    where = pose[:2] + offsets @ heading_rotation(np.array([quarter_turns]))[0].T
+    cells = np.rint(where / cell_size).astype(np.int64) + centre
+    return cells, ((cells >= 0) & (cells < grid_size)).all(axis=1)
+
+
+class AcousticMap:
+    """AV-WaN's acoustic map of one episode: the intensity heard at each lattice node the agent stood on
+    (1 m cells in the start frame). A cell still at 0 takes the intensity as it is, a written one the mean of
+    old and new (SS's ``average_intensity``); a silent step brings 0, so it halves what it lands on."""
+
+    def __init__(self, half_extent: float = MAP_HALF_EXTENT):
+        self.centre = round(half_extent)
+        self.size = 2 * self.centre + 1
+        self.intensity = np.zeros((self.size, self.size), dtype=np.float32)
+
+    def add(self, pose: np.ndarray, intensity: float) -> None:
+        """Write the intensity heard at ``pose`` into its node's cell."""
+        f, r, _ = lattice_pose(pose)
+        a, b = f + self.centre, r + self.centre
+        if not (0 <= a < self.size and 0 <= b < self.size):
+            raise SavibenchError(f"pose ({f}, {r}) is beyond the acoustic map's {self.centre} m; make it larger.")
+        old = self.intensity[a, b]
+        self.intensity[a, b] = intensity if old == 0 else 0.5 * intensity + 0.5 * old
+
+    def egocentric_crop(self, pose: np.ndarray, size: int) -> np.ndarray:
+        """(size, size) float32 intensities around the agent at ``pose``, turned to its heading as
+        :func:`egocentric_cells` lays them out (AV-WaN's crop is 20); 0 beyond the map."""
+        cells, inside = egocentric_cells(pose, size, 1.0, self.centre, self.size)
+        crop = np.zeros(size * size, dtype=np.float32)
+        crop[inside] = self.intensity[cells[inside, 0], cells[inside, 1]]
         return crop.reshape(size, size)
 
 

@@ -18,6 +18,7 @@ from savibench.mapping import (
     FREE,
     OBSTACLE,
     UNEXPLORED,
+    AcousticMap,
     LatticePlanner,
     Navigator,
     OccupancyMap,
@@ -93,6 +94,20 @@ def test_the_egocentric_crop_turns_with_the_agent():
     moved = occupancy.egocentric_crop(np.array([1.0, -1.0, 0.0, 2.0]), 21)
     assert moved[centre, centre + 10] == OBSTACLE  # 1 m to the right of (1, -1)
     assert occupancy.egocentric_crop(np.array([4.0, 4.0, 0.0, 3.0]), 21)[0, 0] == UNEXPLORED  # beyond the map
+
+
+def test_the_acoustic_map_writes_the_first_intensity_then_averages_and_turns_its_crop():
+    acoustic = AcousticMap(half_extent=10.0)
+    here, ahead = np.array([0.0, 0.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0, 1.0])
+    acoustic.add(here, 4.0)
+    acoustic.add(here + [0, 0, QUARTER, 1], 2.0)  # the same node, turned: averaged
+    acoustic.add(ahead, 0.0)  # silent on a fresh node: stays 0, so the next value is written as it is
+    acoustic.add(ahead, 6.0)
+    acoustic.add(here + [0, 0, 0, 4], 0.0)  # silent on a written node: halved
+    crop = acoustic.egocentric_crop(here, 20)  # AV-WaN's even crop: the agent at (10, 10)
+    assert crop[10, 10] == pytest.approx(1.5) and crop[9, 10] == pytest.approx(6.0) and crop.sum() == 7.5
+    turned = acoustic.egocentric_crop(np.array([0.0, 0.0, -QUARTER, 5.0]), 20)  # turned right: ahead is left
+    assert turned[10, 9] == pytest.approx(6.0)
 
 
 def obstacles(occupancy: OccupancyMap, forward: tuple[float, float], rightward: tuple[float, float]) -> None:
