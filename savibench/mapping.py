@@ -198,10 +198,9 @@ class LatticePlanner:
         self.collided.add((node[0], node[1], direction % 4))
         self.collided.add((node[0] + int(step[0]), node[1] + int(step[1]), (direction + 2) % 4))
 
-    def plan(self, pose: np.ndarray, goal_point: np.ndarray, tolerance: float = 0.0) -> Plan:
+    def plan(self, pose: np.ndarray, goal_point: np.ndarray) -> Plan:
         """The first action of a shortest path from ``pose`` to the reachable node nearest ``goal_point``
-        (start frame, metres), the cheapest to reach of those that are nearest; with a ``tolerance`` (m), the
-        cheapest to reach of the reachable nodes at most that much farther from the point than the nearest."""
+        (start frame, metres); of equally near nodes, the cheapest to reach."""
         f, r, heading = lattice_pose(pose)
         if max(abs(f), abs(r)) > self.reach:
             raise SavibenchError(f"pose ({f}, {r}) is beyond the map's {self.reach} m; make the map larger.")
@@ -214,7 +213,7 @@ class LatticePlanner:
         node_cost = cost.reshape(shape).min(axis=2)
         nf, nr = np.meshgrid(np.arange(box[0], box[1] + 1), np.arange(box[2], box[3] + 1), indexing="ij")
         miss = np.where(np.isfinite(node_cost), np.hypot(nf - goal_point[0], nr - goal_point[1]), np.inf)
-        near = miss <= miss.min() + tolerance + 1e-9  # the agent's own node is always reachable
+        near = miss <= miss.min() + 1e-9  # the agent's own node is always reachable
         gf, gr = np.unravel_index(np.lexsort((miss.ravel(), np.where(near, node_cost, np.inf).ravel()))[0], miss.shape)
         goal_state = np.ravel_multi_index((gf, gr, int(cost.reshape(shape)[gf, gr].argmin())), shape)
         path = self._path(predecessors, int(goal_state), shape, box)
@@ -311,10 +310,9 @@ class Navigator:
     remembers a FORWARD that did not move, replans, and returns the :class:`Plan` whose first action it
     expects the agent to take (an agent that overrides it may only STOP, which ends the episode)."""
 
-    def __init__(self, goal_tolerance: float = 0.0, half_extent: float = MAP_HALF_EXTENT, cell_size: float = CELL_SIZE):
+    def __init__(self, half_extent: float = MAP_HALF_EXTENT, cell_size: float = CELL_SIZE):
         self.map = OccupancyMap(half_extent, cell_size)
         self.planner = LatticePlanner(self.map)
-        self.goal_tolerance = goal_tolerance  # m; see LatticePlanner.plan
         self.collisions = 0
         self._last: tuple[tuple[int, int, int], int] | None = None  # (lattice state, planned action) last step
 
@@ -325,6 +323,6 @@ class Navigator:
             self.planner.record_collision(here[:2], self._last[0][2])
             self.collisions += 1
         self.map.add_view(depth, pose)
-        plan = self.planner.plan(pose, goal_point, self.goal_tolerance)
+        plan = self.planner.plan(pose, goal_point)
         self._last = (here, plan.action)
         return plan

@@ -144,13 +144,6 @@ def test_the_goal_snaps_to_the_nearest_reachable_node_and_the_agent_stops_on_it(
     assert planner.plan(np.array([1.0, 0.0, 0.0, 1.0]), np.array([1.9, 0.0])).action == STOP
 
 
-def test_a_goal_tolerance_takes_a_cheaper_node_almost_as_near():
-    planner = LatticePlanner(OccupancyMap(half_extent=10.0))
-    facing_back = np.array([3.0, 0.0, 2 * QUARTER, 0.0])
-    assert planner.plan(facing_back, np.array([1.45, 0.0])).goal_node == (1, 0)  # 0.45 m from the point, 2 m away
-    assert planner.plan(facing_back, np.array([1.45, 0.0]), tolerance=0.2).goal_node == (2, 0)  # 0.55 m, 1 m away
-
-
 def test_a_collision_removes_the_move_and_the_navigator_replans():
     navigator = Navigator()
     start, goal = np.array([0.0, 0.0, 0.0, 0.0]), np.array([3.0, 0.0])

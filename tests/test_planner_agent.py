@@ -68,6 +68,8 @@ def test_a_location_source_plugs_in_and_the_stop_radius_is_an_option():
     assert walk(near, lambda pose: {}) == [F, F, STOP]
     with pytest.raises(SavibenchError, match="has no weights"):
         PlannerAgent(checkpoint="weights.pt")
+    with pytest.raises(SavibenchError, match="cannot be negative"):
+        PlannerAgent(stop_radius=-1.0)
 
 
 @pytest.fixture(scope="module")

@@ -16,11 +16,10 @@ Each step, for every env slot:
 *The stopping rule* (the sources are silent on Gan et al.'s): STOP on the node the estimate snaps to. The
 snapped node is the planner's own answer to "where would I stand to be at the goal", so the agent stops
 exactly where it meant to go, never short of it on the way past; an estimate inside furniture or beyond a
-wall moves, as the map fills in, to the nearest node that can be stood on. Two alternatives are options of
-the constructor: ``stop_radius`` (STOP as soon as the estimate is within that many metres, e.g. 1 m: the
-view-point radius of the task, which a point goal at an object's centre does not always allow) and
-``goal_tolerance`` (aim at the cheapest-to-reach node at most that many metres farther from the estimate than
-the nearest one: a goal beside a wall then need not be approached from the far side).
+wall moves, as the map fills in, to the nearest node that can be stood on. The alternative is an option of
+the constructor: ``stop_radius`` STOPs as soon as the estimate is within that many metres (e.g. 1 m, the
+task's view-point radius; a goal at the centre of a large object may never come that close, so the goal-node
+rule still applies).
 
 Two *diagnostics* come registered, both privileged (they read the evaluator's ``goal_vector``, the goal
 object's true offset) and both bounds from above for Gan et al., not leaderboard agents:
@@ -79,22 +78,20 @@ class PlannerAgent:
     weight = 1.0  # f_λ's λ: the true offset needs no averaging
 
     def __init__(self, checkpoint: str | None = None, location_source: LocationSource | None = None,
-                 stop_radius: float | None = None, goal_tolerance: float = 0.0):
+                 stop_radius: float | None = None):
         if checkpoint is not None:
             raise SavibenchError(f"agent {self.name!r} has no weights; run it without --checkpoint.")
-        if (stop_radius is not None and stop_radius < 0) or goal_tolerance < 0:
-            raise SavibenchError(f"stop_radius and goal_tolerance are metres >= 0, got {stop_radius} and "
-                                 f"{goal_tolerance}.")
+        if stop_radius is not None and stop_radius < 0:
+            raise SavibenchError(f"stop_radius is in metres and cannot be negative, got {stop_radius}.")
         if location_source is not None:
             self.location_source = location_source
         self.stop_radius = stop_radius
-        self.goal_tolerance = goal_tolerance
         self.estimate = GoalEstimate(weight=self.weight)
         self.navigators: dict[int, Navigator] = {}
 
     def begin_episode(self, env_index: int, seed: int) -> None:
         """A new episode in slot ``env_index``: a blank map, no collisions, nothing heard (it is deterministic)."""
-        self.navigators[env_index] = Navigator(self.goal_tolerance)
+        self.navigators[env_index] = Navigator()
         self.estimate.reset(env_index)
 
     def act(self, env_indices: list[int], observations: dict[str, np.ndarray], privileged: list[dict]) -> np.ndarray:
