@@ -15,9 +15,9 @@ information: the homes do not change during an episode.
 
 *The planner* (:class:`LatticePlanner`): FORWARD moves 1 m and turns are quarter turns, so the agent always
 stands on a 1 m lattice of (node, heading) states rooted at its start pose. A move between two nodes is
-blocked where the map has an obstacle cell within ``clearance`` of the segment between them (the agent's
-radius less half a cell, so a wall's face 0.45 m from a node does not block the moves along it), or where
-the agent already bumped into something making that move; unexplored cells count as free. Shortest paths
+blocked where the map has an obstacle cell lying wholly within ``clearance`` (the agent's radius, 0.2 m) of
+the segment between them, so that a wall's face 0.45 m from a node does not block the moves along it, or
+where the agent already bumped into something making that move; unexplored cells count as free. Shortest paths
 are scipy's Dijkstra over the states, a move costing 1 (metres, as SPL counts them) and a turn
 ``TURN_COST``, so that of the shortest paths the one with the fewest turns is taken. The graph is cut to
 the box around everything mapped, visited and aimed at, plus a margin: beyond it everything is unexplored

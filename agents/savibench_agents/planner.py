@@ -13,13 +13,14 @@ Each step, for every env slot:
    the map lets it reach (unexplored counts as free) and replans a shortest path there;
 4. the agent takes the path's first action, and STOPs once it stands on that goal node.
 
-*The stopping rule* (the sources are silent on Gan et al.'s): STOP on the node the estimate snaps to. The
-snapped node is the planner's own answer to "where would I stand to be at the goal", so the agent stops
-exactly where it meant to go, never short of it on the way past; an estimate inside furniture or beyond a
-wall moves, as the map fills in, to the nearest node that can be stood on. The alternative is an option of
-the constructor: ``stop_radius`` STOPs as soon as the estimate is within that many metres (e.g. 1 m, the
-task's view-point radius; a goal at the centre of a large object may never come that close, so the goal-node
-rule still applies).
+*The stopping rule* (the sources give none for Gan et al.): STOP when standing on the node the estimate
+snaps to. That node is where the planner is walking to, so the rule never stops at a node the path merely
+passes and needs no distance threshold of its own; when the estimate lies inside furniture or beyond a wall,
+the node it snaps to moves, as the map fills in, to the nearest one the agent can stand on. The alternative
+is an option of the constructor: ``stop_radius`` also STOPs as soon as the estimate is within that many
+metres (e.g. 1 m, the task's view-point radius; the centre of a large object may never come that
+close, so the goal-node rule still applies). Known limit: what the map takes for an obstacle is one (an
+object drawn across a doorway walls the agent in), and it then STOPs on the nearest node it can reach.
 
 Two *diagnostics* come registered, both privileged (they read the evaluator's ``goal_vector``, the goal
 object's true offset) and both bounds from above for Gan et al., not leaderboard agents:
@@ -27,8 +28,9 @@ object's true offset) and both bounds from above for Gan et al., not leaderboard
 - ``planner-goal``: told the true offset every step (λ = 1: the latest is kept);
 - ``planner-sounding``: told it only on steps where the target sounds (``sound_on``), carried through the
   silence by f_λ with λ = 0.5: the geometric counterpart of ``pointgoal-sounding``. With an exact offset and
-  an exact pose, f_λ carries the goal without loss, so this walks exactly as ``planner-goal`` does: whatever
-  separates the two measures what silence costs a learner, not geometry.
+  an exact pose, f_λ carries the goal without loss, so this walks exactly as ``planner-goal`` does: the gap
+  between ``pointgoal`` and ``pointgoal-sounding`` is what silence costs a learner that carries the goal in
+  its memory, not a limit that geometry shares.
 
     savibench eval --task unheard --agent planner-goal --episodes 200 --out results-planner-goal.json
 
