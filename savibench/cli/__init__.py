@@ -9,7 +9,7 @@ import typer
 from rich.console import Console
 
 from savibench import __version__
-from savibench.cli import bench, catalog, leaderboard, plot, scenes, sounds
+from savibench.cli import bench, catalog, data, leaderboard, plot, scenes, sounds
 from savibench.cli.evaluate import eval_command
 from savibench.cli.train import train_command
 from savibench.errors import SavibenchError
@@ -26,6 +26,7 @@ app.add_typer(sounds.app, name="sounds")
 app.add_typer(catalog.episodes_app, name="episodes")
 app.add_typer(catalog.tasks_app, name="tasks")
 app.add_typer(catalog.agents_app, name="agents")
+app.add_typer(data.app, name="data")
 app.command("eval")(eval_command)
 app.command("train")(train_command)
 app.add_typer(leaderboard.app, name="leaderboard")

@@ -34,6 +34,12 @@ from savibench.sim.sounds import SoundBank, load_sound_bank
 from savibench.tasks import Task, load_task
 
 
+def heard_split(task: Task, split: str) -> str:
+    """The third of each clip that scene split ``split`` of ``task`` hears: training and validation hear
+    their own split's clips (and distractors), the task's own split hears the task's."""
+    return task.sound_split if split == task.scene_split else split
+
+
 class TaskRuntime:
     """Episodes, scenes, clips and RIRs of one task on one split."""
 
@@ -46,8 +52,7 @@ class TaskRuntime:
         length of the final list."""
         self.task = task if isinstance(task, Task) else load_task(task)
         self.split = check_split(split) if split else self.task.scene_split
-        # Training and validation hear their own split's clips and distractors; the test split hears the task's.
-        self.sound_split = self.task.sound_split if self.split == self.task.scene_split else self.split
+        self.sound_split = heard_split(self.task, self.split)
         self.distractor_split = None
         if self.task.has_distractor:
             self.distractor_split = self.task.distractors if self.split == self.task.scene_split else self.split
