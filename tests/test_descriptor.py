@@ -1,0 +1,51 @@
+"""The goal descriptor networks: shapes, the official ResNet shape, the category planes, the widths."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from savibench.errors import SavibenchError
+from savibench.train.descriptor import BasicBlock, CategoryPredictor, LocationPredictor, SpectrogramResNet
+
+
+def spectrograms(count: int) -> torch.Tensor:
+    return torch.rand(count, 65, 26, 2, generator=torch.Generator().manual_seed(0)) * 0.05
+
+
+def test_predictors_map_a_batch_of_spectrograms_to_offsets_and_logits():
+    assert LocationPredictor("cpu")(spectrograms(3)).shape == (3, 2)
+    assert CategoryPredictor("cpu")(spectrograms(3)).shape == (3, 21)
+
+
+def test_the_network_has_the_official_custom_resnet18_shape():
+    net = SpectrogramResNet(2, 2, (16, 32, 64, 128))
+    stem = net.features[0]
+    assert stem.kernel_size == (7, 7) and stem.stride == (1, 1) and stem.out_channels == 16
+    blocks = [m for m in net.features if isinstance(m, BasicBlock)]
+    assert len(blocks) == 8  # [2, 2, 2, 2]
+    assert [b.body[0].stride[0] for b in blocks] == [1, 1, 2, 1, 2, 1, 2, 1]
+    assert not any(isinstance(m, nn_pool) for m in net.modules() for nn_pool in (torch.nn.MaxPool2d,
+                                                                                  torch.nn.AdaptiveAvgPool2d))
+    # no global pooling: the 128 x 9 x 4 map of a 65 x 26 spectrogram is flattened into the head
+    assert net.head.in_features == 128 * 9 * 4
+
+
+def test_the_cpu_width_is_leaner_than_the_paper_width():
+    def parameters(preset: str) -> int:
+        return sum(p.numel() for p in LocationPredictor(preset).parameters())
+    assert parameters("cpu") < parameters("paper") / 3
+
+
+def test_the_distractor_variant_reads_the_target_category():
+    torch.manual_seed(0)
+    predictor = LocationPredictor("cpu", category_input=True)
+    x, onehot = spectrograms(2), torch.eye(21)[[3, 3]]
+    first = predictor(x, onehot)
+    assert not torch.allclose(first, predictor(x, torch.eye(21)[[5, 5]]))
+    assert torch.allclose(first, predictor(x, onehot))
+
+
+def test_an_unknown_training_preset_is_a_one_line_error():
+    with pytest.raises(SavibenchError, match="unknown training preset 'gpu'"):
+        CategoryPredictor("gpu")
