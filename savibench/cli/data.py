@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
+from pathlib import Path
 
 import typer
 from rich.console import Console
@@ -15,31 +16,38 @@ console = Console()
 
 TASK = typer.Option("unheard", "--task", help="Task whose clips the test split hears (heard: train third, "
                     "unheard: test third); train and val homes always hear their own split's third.")
+PLAIN_EVERY_SECONDS = 10.0
 HOMES = typer.Option(None, "--homes", help="Use only the first N homes of the split (quick runs).")
 
 
 @contextmanager
 def _progress(description: str):
-    """A progress callback ``(done, total, advance, note)``: a bar on a terminal, else one plain line per call."""
+    """A progress callback ``(done, total, note)``: a bar on a terminal, else a plain line at the end of
+    each unit of work and at most every :data:`PLAIN_EVERY_SECONDS` within one."""
     started = time.perf_counter()
     if console.is_terminal:
         from savibench.cli.scenes import progress
 
         with progress() as bar:
             task = bar.add_task(description, total=None)
-            yield lambda done, total, advance, note: bar.update(task, completed=done, total=total,
+            yield lambda done, total, note: bar.update(task, completed=done, total=total,
                                                                  description=f"{description}: {note}")
         return
 
-    def line(done: int, total: int, advance: int, note: str) -> None:
-        print(f"{description}: {done}/{total} {note} ({time.perf_counter() - started:.0f} s)", flush=True)
+    printed = [-PLAIN_EVERY_SECONDS]
+
+    def line(done: int, total: int, note: str) -> None:
+        now = time.perf_counter() - started
+        if done == total or now - printed[0] >= PLAIN_EVERY_SECONDS:
+            printed[0] = now
+            print(f"{description}: {done}/{total} {note} ({now:.0f} s)", flush=True)
 
     yield line
 
 
 def _shard_reporter(report: Callable) -> Callable:
     def on_shard(done: int, total: int, pairs: int, skipped: bool) -> None:
-        report(done, total, pairs, f"shard {done}/{total} ({pairs} pairs{', already built' if skipped else ''})")
+        report(done, total, f"shard {done}/{total} ({pairs} pairs{', already built' if skipped else ''})")
     return on_shard
 
 
@@ -65,3 +73,64 @@ def audio(
     homes_text = f"{spec.home_count} home{'s' * (spec.home_count > 1)}"
     console.print(f"wrote {pairs:,} {split} pairs ({homes_text}, clips of the {spec.sound_split} third) to {folder} "
                   f"in {seconds:.0f} s", highlight=False)
+
+
+@app.command()
+def train(
+    module: str = typer.Option(..., "--module", help="What to train: location (f_D^L, MSE in metres), category "
+                               "(f_D^C, cross-entropy) or location-with-category (f_D^L reading the one-hot "
+                               "target category too, for the distractor task)."),
+    out: Path = typer.Option(..., "--out", help="Run directory: run.json, metrics.jsonl, checkpoint.pt, best.pt."),
+    pairs: int = typer.Option(20_000, "--pairs", help="Train-split pairs (the dataset is built first if missing)."),
+    val_pairs: int = typer.Option(2_000, "--val-pairs", help="Val-split pairs scored after every epoch."),
+    data_seed: int = typer.Option(0, "--data-seed", help="Seed of both datasets."),
+    epochs: int = typer.Option(5, "--epochs", help="Passes over the train pairs (with --resume: the new total)."),
+    batch_size: int = typer.Option(256, "--batch-size", help="Pairs per Adam step."),
+    lr: float = typer.Option(1e-3, "--lr", help="Adam learning rate."),
+    seed: int = typer.Option(0, "--seed", help="Seeds the initialisation and the minibatch order."),
+    preset: str = typer.Option("cpu", "--preset", help="Training preset: cpu (lean widths) or paper (the official "
+                               "widths). The homes are the task's preset's."),
+    task: str = TASK,
+    homes: int = HOMES,
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its checkpoint.pt."),
+    threads: int = typer.Option(None, "--threads", help="Torch threads (default: torch's, one per core); on a "
+                                "machine busy with other work 1 can be many times faster."),
+) -> None:
+    """Train a goal descriptor network on `data audio` pairs of the train split, scored on the val split;
+    keeps the best checkpoint by val loss."""
+    import torch
+
+    from savibench.data.audio_pairs import AudioPairsSpec, build_audio_pairs, load_audio_pairs
+    from savibench.errors import SavibenchError
+    from savibench.tasks import load_task
+    from savibench.train.descriptor import descriptor_widths
+    from savibench.train.supervised import SupervisedConfig, objective_named, train_supervised
+
+    objective = objective_named(module)
+    if threads is not None:
+        if threads < 1:
+            raise SavibenchError(f"--threads {threads} must be at least 1.")
+        torch.set_num_threads(threads)
+    config = SupervisedConfig(epochs=epochs, batch_size=batch_size, lr=lr, seed=seed, preset=preset)
+    config.check()
+    descriptor_widths(preset)
+    scene_preset = load_task(task).preset
+    datasets = {}
+    for split, count in (("train", pairs), ("val", val_pairs)):
+        spec = AudioPairsSpec(split=split, pairs=count, seed=data_seed, task=task, preset=scene_preset, homes=homes)
+        with _progress(f"{split} audio pairs") as report:
+            build_audio_pairs(spec, on_shard=_shard_reporter(report))
+        datasets[split] = load_audio_pairs(spec)
+    with _progress(f"{objective.name} ({preset})") as report:
+        def on_epoch(record: dict) -> None:
+            scores = ", ".join(f"{key} {value:.4g}" for key, value in record.items() if key.startswith("val_"))
+            console.print(f"epoch {record['epoch']}: {scores} ({record['seconds']:.0f} s)", highlight=False)
+
+        records = train_supervised(objective, datasets["train"], datasets["val"], out, config, resume=resume,
+                                   on_batch=lambda epoch, done, total: report(done, total, f"epoch {epoch}"),
+                                   on_epoch=on_epoch)
+    if not records:
+        console.print(f"{out} is already trained to {epochs} epochs; raise --epochs to continue it.")
+        return
+    console.print(f"wrote {out / 'checkpoint.pt'}, {out / 'best.pt'} (epoch {records[-1]['best_epoch']}), "
+                  f"{out / 'metrics.jsonl'}", highlight=False)
