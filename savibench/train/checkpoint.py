@@ -56,19 +56,25 @@ def export_weights(checkpoint: str | Path, out: str | Path) -> dict:
     return exported
 
 
-def load_checkpoint(path: str | Path, agent: str | None = None) -> dict:
-    """A checkpoint file (or a run directory's latest), checked to be one, and of ``agent`` if given."""
+def read_checkpoint_file(path: str | Path, command: str = "savibench train") -> tuple[Path, object]:
+    """The file (a run directory means its latest checkpoint) and what it holds, loaded with
+    ``weights_only=True``; a one-line error naming ``command`` when it is missing or unreadable."""
     path = Path(path)
     if path.is_dir():
         path = path / CHECKPOINT_NAME
     if not path.is_file():
-        raise SavibenchError(f"checkpoint {str(path)!r} does not exist; pass a file written by `savibench train` "
+        raise SavibenchError(f"checkpoint {str(path)!r} does not exist; pass a file written by `{command}` "
                              f"(RUN_DIR/{CHECKPOINT_NAME} or RUN_DIR/{BEST_NAME}).")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        return path, torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for a truncated or foreign file; all mean unreadable
         raise SavibenchError(f"checkpoint {str(path)!r} cannot be read ({type(exc).__name__}); it is truncated or "
                              "not a torch file: pass another checkpoint or train again.") from None
+
+
+def load_checkpoint(path: str | Path, agent: str | None = None) -> dict:
+    """A checkpoint file (or a run directory's latest), checked to be one, and of ``agent`` if given."""
+    path, payload = read_checkpoint_file(path)
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise SavibenchError(f"checkpoint {str(path)!r} is not a savibench training checkpoint (no "
                              f"format {FORMAT!r}); pass a file written by `savibench train`.")

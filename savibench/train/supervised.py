@@ -40,7 +40,7 @@ from savibench.errors import SavibenchError, unknown
 from savibench.sim.cache import atomic_write_bytes
 from savibench.sim.semantics import CATEGORIES
 from savibench.train import BEST_NAME, CHECKPOINT_NAME, METRICS_FILE, RUN_FILE
-from savibench.train.checkpoint import save_checkpoint
+from savibench.train.checkpoint import read_checkpoint_file, save_checkpoint
 from savibench.train.descriptor import CategoryPredictor, LocationPredictor
 
 FORMAT = "savibench-supervised-checkpoint"
@@ -170,17 +170,7 @@ def _payload(objective: SupervisedObjective, config: SupervisedConfig, specs: di
 
 def load_supervised_checkpoint(path: str | Path, objective: str | None = None) -> dict:
     """A checkpoint written by :func:`train_supervised` (or a run directory's latest), checked to be one."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / CHECKPOINT_NAME
-    if not path.is_file():
-        raise SavibenchError(f"checkpoint {str(path)!r} does not exist; pass a file written by `savibench data "
-                             f"train` (RUN_DIR/{CHECKPOINT_NAME} or RUN_DIR/{BEST_NAME}).")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for a truncated or foreign file; all mean unreadable
-        raise SavibenchError(f"checkpoint {str(path)!r} cannot be read ({type(exc).__name__}); it is truncated or "
-                             "not a torch file: train again.") from None
+    path, payload = read_checkpoint_file(path, "savibench data train")
     if not isinstance(payload, dict) or payload.get("format") != FORMAT \
             or payload.get("format_version") != FORMAT_VERSION:
         raise SavibenchError(f"checkpoint {str(path)!r} is not a supervised checkpoint of format {FORMAT!r} version "
