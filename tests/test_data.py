@@ -123,8 +123,6 @@ def test_pairs_are_spread_over_homes_and_cut_into_shards():
 @pytest.mark.parametrize("arguments, message", [
     (["--split", "tarin", "--pairs", "10"], "unknown split 'tarin'. Did you mean 'train'?"),
     (["--split", "train", "--pairs", "0"], "--pairs 0 must be a positive"),
-    (["--split", "train", "--pairs", "-5"], "--pairs -5 must be a positive"),
-    (["--split", "val", "--pairs", "10", "--homes", "12"], "--homes 12 is out of range"),
 ])
 def test_bad_input_is_one_line_and_exit_2_with_nothing_written(arguments, message, tmp_path):
     env = {"SAVIBENCH_CACHE": str(tmp_path), "PATH": "/usr/bin:/bin", "PYTHONPATH": ":".join(sys.path)}
@@ -133,3 +131,14 @@ def test_bad_input_is_one_line_and_exit_2_with_nothing_written(arguments, messag
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert message in proc.stderr
     assert not (tmp_path / "datasets").exists()
+
+
+@pytest.mark.parametrize("fields, message", [
+    ({"split": "train", "pairs": -5}, "--pairs -5 must be a positive"),
+    ({"split": "val", "pairs": 10, "homes": 12}, "--homes 12 is out of range"),
+    ({"split": "val", "pairs": 10, "preset": "huge"}, "unknown preset 'huge'"),
+    ({"split": "test", "pairs": 10, "task": "unhread"}, "unknown task 'unhread'"),
+])
+def test_a_bad_dataset_spec_is_refused_before_anything_is_drawn(fields, message):
+    with pytest.raises(SavibenchError, match=message):
+        AudioPairsSpec(**fields)

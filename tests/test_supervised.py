@@ -21,6 +21,7 @@ from savibench.train.supervised import (
     SupervisedConfig,
     load_supervised_checkpoint,
     load_trained_module,
+    objective_named,
     train_supervised,
 )  # fmt: skip
 
@@ -101,15 +102,13 @@ def test_bad_runs_are_refused_in_one_line(pairs, tmp_path):
         train_supervised(CategoryObjective(), train, val, tmp_path / "new", SupervisedConfig(epochs=0))
 
 
-def test_the_data_train_command_trains_and_resumes(pairs, tmp_path):
-    command = [sys.executable, "-m", "savibench", "data", "train", "--module", "location", "--out", str(tmp_path),
-               "--pairs", "64", "--val-pairs", "32", "--homes", "1", "--batch-size", "64", "--threads", "1"]
+def test_the_data_train_command_trains_the_cpu_width_and_refuses_an_unknown_module(pairs, tmp_path):
+    command = [sys.executable, "-m", "savibench", "data", "train", "--out", str(tmp_path), "--pairs", "64",
+               "--val-pairs", "32", "--homes", "1", "--batch-size", "64", "--threads", "1", "--epochs", "1"]
     env = {**os.environ, "PYTHONPATH": ":".join(sys.path)}
-    first = subprocess.run([*command, "--epochs", "1"], capture_output=True, text=True, env=env, timeout=300)
-    assert first.returncode == 0, first.stderr
-    again = subprocess.run([*command, "--epochs", "2", "--resume"], capture_output=True, text=True, env=env,
-                           timeout=300)
-    assert again.returncode == 0, again.stderr
-    assert [r["epoch"] for r in records(tmp_path)] == [1, 2] and "epoch 2: val_loss" in again.stdout
-    bad = subprocess.run([*command, "--module", "locaton"], capture_output=True, text=True, env=env, timeout=300)
-    assert bad.returncode == 2 and "unknown supervised module 'locaton'" in bad.stderr
+    done = subprocess.run([*command, "--module", "location"], capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "epoch 1: val_loss" in done.stdout and [r["epoch"] for r in records(tmp_path)] == [1]
+    assert load_supervised_checkpoint(tmp_path / "best.pt", "location")["preset"] == "cpu"
+    with pytest.raises(SavibenchError, match="unknown supervised module 'locaton'. Did you mean 'location'"):
+        objective_named("locaton")

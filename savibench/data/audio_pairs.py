@@ -81,6 +81,7 @@ class AudioPairsSpec:
     def __post_init__(self) -> None:
         check_split(self.split)
         get_preset(self.preset)
+        load_task(self.task)
         if isinstance(self.pairs, bool) or not isinstance(self.pairs, int) or self.pairs < 1:
             raise SavibenchError(f"--pairs {self.pairs!r} must be a positive whole number of pairs, e.g. 20000.")
         if self.homes is not None and not 1 <= self.homes <= SPLIT_SIZES[self.split]:
