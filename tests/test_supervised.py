@@ -50,7 +50,8 @@ def records(run_dir) -> list[dict]:
     return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
 
 
-@pytest.mark.parametrize("objective", [CategoryObjective(), LocationObjective()], ids=lambda o: o.name)
+@pytest.mark.parametrize("objective", [CategoryObjective(), LocationObjective(),
+                                       LocationObjective(category_input=True)], ids=lambda o: o.name)
 def test_training_reduces_the_train_loss_and_keeps_the_best_val_checkpoint(objective, pairs, tmp_path):
     train, val = pairs
     history = train_supervised(objective, train, val, tmp_path, CONFIG)
@@ -66,8 +67,8 @@ def test_training_reduces_the_train_loss_and_keeps_the_best_val_checkpoint(objec
         assert float(objective.loss(module, batch)["loss"]) == pytest.approx(best["val_loss"], rel=1e-4)
     run = json.loads((tmp_path / "run.json").read_text())
     assert run["objective"] == objective.name and run["config"]["train"]["pairs"] == 64
-    assert set(run["baseline"]) == ({"mean_loss", "mean_error_m"} if objective.name == "location"
-                                    else {"majority_accuracy", "chance_accuracy"})
+    assert set(run["baseline"]) == ({"majority_accuracy", "chance_accuracy"} if objective.name == "category"
+                                    else {"mean_loss", "mean_error_m"})
 
 
 def test_a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(pairs, tmp_path):
