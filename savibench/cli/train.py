@@ -91,6 +91,8 @@ def train_command(
                                    "stage of the same agent and preset); the budget counts its steps too."),
     freeze: list[str] = typer.Option([], "--freeze", help="A policy part that does not train (repeatable; the "
                                      "error for an unknown one lists the agent's parts)."),
+    memory_size: int = typer.Option(None, "--memory-size", help="A memory policy's number of remembered steps "
+                                    "(SAVi/SMT: 1 in stage 1, 150 in stage 2; default: the agent's)."),
     reinit: list[str] = typer.Option([], "--reinit", help="A policy part left freshly initialised with --init-from "
                                      "(repeatable)."),
 ) -> None:
@@ -106,7 +108,7 @@ def train_command(
     config = TrainConfig(agent=agent, task=task, preset=preset, steps=steps, num_envs=envs, seed=seed,
                          episodes=episodes, val_every=val_every, val_episodes=val_episodes, device=device,
                          stop_warmup=stop_warmup, init_from=str(init_from) if init_from else None,
-                         freeze=tuple(freeze), reinit=tuple(reinit))
+                         freeze=tuple(freeze), reinit=tuple(reinit), memory_size=memory_size)
     workers = Workers.from_environment(device)
     try:
         trainer = Trainer(config, out, resume=resume, workers=workers)

@@ -20,7 +20,7 @@ import torch
 
 from savibench.errors import SavibenchError
 from savibench.train.checkpoint import load_checkpoint
-from savibench.train.policy import ActorCritic, join_states, policy_inputs
+from savibench.train.policy import NO_PREVIOUS_ACTION, PREVIOUS_ACTION, ActorCritic, join_states, policy_inputs
 
 
 def shipped_weights(package: str, filename: str) -> str | None:
@@ -75,6 +75,7 @@ class LearnedAgent(ABC):
         self.policy = policy
         self.training_steps = self.budget["training_steps"]
         self._state: dict[int, dict[str, torch.Tensor]] = {}
+        self._previous: dict[int, int] = {}
         self._generators: dict[int, torch.Generator] = {}
 
     def _load(self, checkpoint: str | None) -> tuple[ActorCritic, dict]:
@@ -84,7 +85,9 @@ class LearnedAgent(ABC):
                                  "RUN_DIR/best.pt.")
         payload = load_checkpoint(checkpoint, agent=self.name)
         self.observation_keys = tuple(payload.get("observation_keys") or type(self).observation_keys)
-        policy = self.build_policy(payload["preset"], self.observation_keys)
+        memory_size = (payload.get("config") or {}).get("memory_size")
+        policy = self.build_policy(payload["preset"], self.observation_keys,
+                                   **({} if memory_size is None else {"memory_size": int(memory_size)}))
         try:
             policy.load_state_dict(payload["policy"])
         except (RuntimeError, KeyError) as exc:
@@ -109,6 +112,7 @@ class LearnedAgent(ABC):
     def begin_episode(self, env_index: int, seed: int) -> None:
         """Clear slot ``env_index``'s memory and seed its action sampling for a new episode."""
         self._state[env_index] = self.policy.initial_state(1)
+        self._previous[env_index] = NO_PREVIOUS_ACTION
         self._generators[env_index] = torch.Generator().manual_seed(seed)
 
     @torch.inference_mode()
@@ -116,8 +120,12 @@ class LearnedAgent(ABC):
         """One sampled action per listed slot, from one batched forward pass of the policy."""
         facts = {key: np.array([p[key] for p in privileged]) for key in self.privileged_keys}
         device = self.policy.device
+        keys = self.observation_keys
+        if self.policy.reads_previous_action:
+            observations = {**observations, PREVIOUS_ACTION: np.array([self._previous[i] for i in env_indices])}
+            keys = (*keys, PREVIOUS_ACTION)
         inputs = self.policy.prepare({key: value.to(device) for key, value in policy_inputs(
-            observations, facts, self.observation_keys, self.privileged_keys).items()})
+            observations, facts, keys, self.privileged_keys).items()})
         state = join_states([self._state[i] for i in env_indices])
         output = self.policy.step(inputs, state, torch.ones(len(env_indices), device=device))
         probabilities = torch.softmax(output.logits, dim=-1).cpu()
@@ -125,4 +133,5 @@ class LearnedAgent(ABC):
         for k, slot in enumerate(env_indices):
             actions[k] = torch.multinomial(probabilities[k], 1, generator=self._generators[slot]).item()
             self._state[slot] = {key: value[k : k + 1] for key, value in output.state.items()}
+            self._previous[slot] = int(actions[k])
         return actions

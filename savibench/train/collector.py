@@ -32,7 +32,16 @@ from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.planning import stop_on_view_points
 from savibench.train.distributed import Workers
 from savibench.train.options import OptionVectorEnv
-from savibench.train.policy import ActorCritic, assign_envs, fact_tensors, join_states, policy_inputs, select_envs
+from savibench.train.policy import (
+    NO_PREVIOUS_ACTION,
+    PREVIOUS_ACTION,
+    ActorCritic,
+    assign_envs,
+    fact_tensors,
+    join_states,
+    policy_inputs,
+    select_envs,
+)
 from savibench.train.rollout import RolloutStorage
 
 EPISODE_METRICS = ("success", "spl", "sna", "dtg", "sws")
@@ -75,7 +84,8 @@ class RolloutCollector:
         self.sampler, self.workers, self.behaviour = sampler, workers or Workers(), behaviour
         self.privileged_keys = tuple(agent_class.privileged_keys)
         self.label_keys = tuple(getattr(agent_class, "label_keys", ()))
-        self.input_keys = (*spec.observation_keys, *getattr(agent_class, "option_feature_keys", ()))
+        self.input_keys = (*spec.observation_keys, *getattr(agent_class, "option_feature_keys", ()),
+                           *((PREVIOUS_ACTION,) if policy.reads_previous_action else ()))
         self.stop_override = bool(getattr(agent_class, "perfect_stopping", False))
         self.env: EnvGroups | None = None
         self.collected = 0
@@ -92,7 +102,8 @@ class RolloutCollector:
                                                spec.preset))
         resets = [self.env.reset(g, seeds[g]) for g in range(len(self.groups))]
         self.state = self.policy.initial_state(spec.num_envs)
-        first = [self._inputs(*reset) for reset in resets]
+        self._sent = [np.full(g.stop - g.start, NO_PREVIOUS_ACTION) for g in self.groups]
+        first = [self._inputs(*reset, self._sent[g]) for g, reset in enumerate(resets)]
         self.storage = RolloutStorage(self.rollout_steps, join_states([f[0] for f in first]), self.state,
                                       join_states([f[1] for f in first]) if self.label_keys else None)
         self.returns = np.zeros(spec.num_envs)
@@ -104,8 +115,11 @@ class RolloutCollector:
         if self.env is not None:
             self.env.close()
 
-    def _inputs(self, observations: dict, infos: dict) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
-        """The policy's prepared inputs and the training labels of one step's observations and infos."""
+    def _inputs(self, observations: dict, infos: dict, previous: np.ndarray
+                ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        """The policy's prepared inputs and the training labels of one step's observations and infos;
+        ``previous`` holds the actions that led to them (for a policy that reads them)."""
+        observations = {**observations, PREVIOUS_ACTION: previous}
         privileged = {key: infos["privileged"][key] for key in self.privileged_keys}
         inputs = policy_inputs(observations, privileged, self.input_keys, self.privileged_keys)
         labels = fact_tensors(infos["privileged"], self.label_keys)
@@ -121,7 +135,8 @@ class RolloutCollector:
         env_actions = actions.cpu().numpy()
         if self.behaviour is not None:
             env_actions = self.behaviour(env_actions, {key: value.cpu().numpy() for key, value in labels.items()})
-        self.env.step_async(group, stop_on_view_points(env_actions, self.on_view_point[envs], stop_override))
+        self._sent[group] = stop_on_view_points(env_actions, self.on_view_point[envs], stop_override)
+        self.env.step_async(group, self._sent[group])
         return actions, log_probs, values
 
     def _received(self, group: int, ended: list[dict]) -> tuple:
@@ -139,7 +154,8 @@ class RolloutCollector:
         self.on_view_point[envs] = np.asarray(infos["privileged"]["on_view_point"], dtype=bool)
         self.collected += int(np.sum(infos["env_steps"])) if "env_steps" in infos else len(rewards)
         masks = torch.as_tensor(~done, dtype=torch.float32, device=self.device)
-        return (*self._inputs(observations, infos), masks, rewards)
+        previous = np.where(done, NO_PREVIOUS_ACTION, self._sent[group])
+        return (*self._inputs(observations, infos, previous), masks, rewards)
 
     def collect(self, update: int = 0, stop_override: bool | None = None, timing: dict | None = None) -> list[dict]:
         """Fill the storage (ending early if preempted); the metrics of the episodes that ended in it.

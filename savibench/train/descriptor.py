@@ -88,7 +88,10 @@ class SpectrogramResNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Channels-last input (B, H, W, C) -> (B, outputs)."""
-        return self.head(self.features(x.permute(0, 3, 1, 2)))
+        # A fresh NCHW copy with standard strides: the permuted (channels-last strided) view, and even a
+        # `.contiguous()` one of a 1-channel image (whose strides torch leaves odd, as size-1 dims do not count),
+        # made torch 2.13's CPU convolution backward corrupt memory (a segfault or "double free").
+        return self.head(self.features(x.permute(0, 3, 1, 2).clone(memory_format=torch.contiguous_format)))
 
 
 class LocationPredictor(nn.Module):

@@ -17,6 +17,8 @@ What a policy may add to training, each optional:
 - ``rollout_objectives()``: objectives trained on each update's rollout *before* the PPO step, with their own
   optimizer, epochs and parameters (e.g. SAVi's on-policy location predictor: 5 epochs of MSE, Adam 1e-3,
   no RL gradient), see :class:`RolloutObjective`.
+- ``reads_previous_action``: True gives the policy the previous step's action as the input ``prev_action``
+  ((N,) long, :data:`NO_PREVIOUS_ACTION` at an episode's first step; SAVi's memory elements embed it).
 - ``parts()``: named sub-networks that ``savibench train --freeze`` and ``--reinit`` address (two-stage
   training); the default names the policy's children and, prefixed ``encoder.``, its encoder's.
 
@@ -38,6 +40,8 @@ from torch import nn
 
 NUM_ACTIONS = 4  # STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
 STOP_ACTION = 0
+PREVIOUS_ACTION = "prev_action"  # the input a policy with reads_previous_action gets: the last action taken
+NO_PREVIOUS_ACTION = NUM_ACTIONS  # its value at an episode's first step
 # A fresh policy is near-uniform over the three movements and STOPs with probability ~2.7%
 # (logit -2.5 against three zeros): its episodes then last ~37 steps rather than the ~4 of a
 # uniform policy. Measured on chen / unheard / cpu: with a zero STOP logit, random continuation
@@ -128,6 +132,7 @@ class ActorCritic(nn.Module):
     masks it for a while."""
 
     can_stop: bool = True
+    reads_previous_action: bool = False
 
     @torch.no_grad()
     def prepare(self, observations: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:

@@ -95,6 +95,7 @@ class TrainConfig:
     init_from: str | None = None  # a checkpoint whose weights the policy starts from (an earlier stage)
     freeze: tuple[str, ...] = ()  # policy parts whose parameters do not train
     reinit: tuple[str, ...] = ()  # policy parts left freshly initialised when starting --init-from
+    memory_size: int | None = None  # a memory policy's s_M (None: the agent's default; SAVi's stage 1 uses 1)
 
     def resolved(self) -> TrainConfig:
         """This configuration with the preset's defaults filled in, checked."""
@@ -109,6 +110,8 @@ class TrainConfig:
         if config.num_envs < config.ppo.num_minibatches:
             raise SavibenchError(f"--envs {config.num_envs} is too few: PPO splits the envs into "
                                  f"{config.ppo.num_minibatches} minibatches; use at least that many.")
+        if config.memory_size is not None and config.memory_size < 1:
+            raise SavibenchError(f"--memory-size {config.memory_size} must be at least 1.")
         if config.steps < 1:
             raise SavibenchError(f"--steps {config.steps} must be at least 1.")
         if config.stop_warmup < 0:
@@ -138,6 +141,12 @@ def trainable_agent(name: str, task: Task) -> tuple[type, tuple[str, ...]]:
     check_labels(agent_class, name)
     keys_for = getattr(agent_class, "observation_keys_for", None)
     return agent_class, tuple(keys_for(task.observations) if keys_for else agent_class.observation_keys)
+
+
+def policy_options(memory_size: int | None) -> dict:
+    """The keyword arguments of ``build_policy`` beyond preset and keys (only what was asked for, so agents
+    without a memory keep their two-argument ``build_policy``)."""
+    return {} if memory_size is None else {"memory_size": int(memory_size)}
 
 
 def check_labels(agent_class: type, name: str) -> tuple[str, ...]:
@@ -218,7 +227,8 @@ class Trainer:
         config = self.config
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(config.seed)
-            policy = self.agent_class.build_policy(config.preset, self.observation_keys)
+            policy = self.agent_class.build_policy(config.preset, self.observation_keys,
+                                                   **policy_options(config.memory_size))
         stages: list[dict] = list(saved.get("stages") or []) if saved is not None else []
         if config.init_from and saved is None:
             payload = init_policy(policy, config.init_from, config.agent, config.preset, config.reinit)

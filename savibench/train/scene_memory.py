@@ -1,0 +1,169 @@
+"""The scene-memory transformer SAVi and SMT+Audio share (SS ``ss_baselines/savi``; DESIGN facts §6.1-6.3).
+
+Each step is encoded as a memory element ``e_t = [f_I(RGB) | f_I(depth) | previous-action embedding |
+f_B(audio)]`` kept with its raw pose (forward, rightward, heading, step, from the ``pose`` observation). The
+memory holds the last ``memory_size`` elements of the current episode (s_M = 150 in stage 2, 1 in stage 1),
+with a mask hiding empty slots and earlier episodes (:mod:`savibench.train.memory`). Every step, every
+element's pose is re-expressed relative to the current one as (x, y, cos Δh, sin Δh, exp(−Δt)) (the offset
+in the current agent frame, the frame convention of :mod:`savibench.goal_estimate`), embedded by a linear
+layer (5 -> 16) and fused with the element by Linear -> ReLU -> Linear to the model width d. One transformer
+encoder layer runs over the memory and one decoder layer reads it with the *query*: the current step's fused
+element for SMT+Audio, the goal descriptor for SAVi (given by the subclass). Actor and critic are linear heads
+on the decoder's output. Dropout 0, ReLU, as the official configuration.
+
+Widths per training preset (:data:`MEMORY_SIZES`): ``paper`` has the official ones (custom ResNet-18 16/32/64/
+128 per image -> 64 each, audio CNN 32-64-64 -> 128, d 256, 8 heads, feed-forward 256); ``cpu`` keeps every
+layer and narrows the widths (ResNet 4/8/16/16 -> 32 each, audio 8-16-16 -> 64, d 64, 8 heads, feed-forward
+64) so that a step costs a few times chen's on two cores. Results trained with it must say so.
+
+Parts (for ``--freeze`` / ``--reinit``): ``encoder.rgb``, ``encoder.depth``, ``encoder.action``,
+``encoder.audio`` (stage 2 freezes these), ``pose_encoder``, ``fusion``, ``transformer`` (stage 2
+re-initialises these), ``actor``, ``critic`` (kept from stage 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from savibench.errors import unknown
+from savibench.train.descriptor import SpectrogramResNet
+from savibench.train.encoders import AudioEncoder, NetworkSizes, VisualEncoder, audio_levels
+from savibench.train.memory import empty_memory, memory_windows
+from savibench.train.policy import (
+    NO_PREVIOUS_ACTION,
+    NUM_ACTIONS,
+    PREVIOUS_ACTION,
+    ActorCritic,
+    PolicyOutput,
+    State,
+    actor_critic_heads,
+)
+
+POSE_SIZE = 4  # forward, rightward, heading, step
+RELATIVE_POSE_SIZE = 5  # x, y, cos, sin, exp(-t)
+STAGE_MEMORY = {1: 1, 2: 150}  # s_M per training stage
+
+
+@dataclass(frozen=True)
+class MemorySizes:
+    """Widths of a training preset's scene-memory networks."""
+
+    visual_widths: tuple[int, int, int, int]  # custom ResNet-18 stage widths, per image
+    visual_embedding: int  # each image's embedding (RGB and depth, concatenated)
+    audio_channels: tuple[int, int, int]  # the audio CNN's three convolutions
+    audio_embedding: int
+    model: int  # d: the transformer's width
+    heads: int
+    feedforward: int
+    action_embedding: int = 16
+    pose_embedding: int = 16
+
+    @property
+    def element(self) -> int:
+        """Width of a memory element without its pose."""
+        return 2 * self.visual_embedding + self.action_embedding + self.audio_embedding
+
+
+MEMORY_SIZES = {
+    "paper": MemorySizes((16, 32, 64, 128), 64, (32, 64, 64), 128, model=256, heads=8, feedforward=256),
+    "cpu": MemorySizes((4, 8, 16, 16), 32, (8, 16, 16), 64, model=64, heads=8, feedforward=64),
+}
+
+
+def memory_sizes(preset: str) -> MemorySizes:
+    """The scene-memory widths of training preset ``preset``."""
+    if preset not in MEMORY_SIZES:
+        raise unknown("training preset", preset, MEMORY_SIZES)
+    return MEMORY_SIZES[preset]
+
+
+class StepEncoder(nn.Module):
+    """One step's element without its pose: [f_I(RGB) | f_I(depth) | action embedding | f_B(audio)]."""
+
+    def __init__(self, sizes: MemorySizes):
+        super().__init__()
+        view = (64, 64)
+        self.rgb = nn.Sequential(SpectrogramResNet(3, sizes.visual_embedding, sizes.visual_widths, view), nn.ReLU())
+        self.depth = nn.Sequential(SpectrogramResNet(1, sizes.visual_embedding, sizes.visual_widths, view), nn.ReLU())
+        self.action = nn.Embedding(NUM_ACTIONS + 1, sizes.action_embedding)  # + "no previous action"
+        audio = NetworkSizes(visual_channels=(1, 1, 1), audio_channels=sizes.audio_channels,
+                             embedding=sizes.audio_embedding, hidden=1)
+        self.audio = AudioEncoder(audio)
+        self.output_size = sizes.element
+
+    @staticmethod
+    def prepare(observations: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Observation tensors -> the RGB in [0, 1], depth, audio levels, pose and previous action."""
+        view = VisualEncoder.prepare(observations["rgb"], observations["depth"])
+        return {"rgb": view[..., :3], "depth": view[..., 3:], "audio_levels": audio_levels(observations["spectrogram"]),
+                "pose": observations["pose"].float(), PREVIOUS_ACTION: observations[PREVIOUS_ACTION]}
+
+    def forward(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Prepared inputs (B, ...) -> elements (B, element width)."""
+        return torch.cat([self.rgb(inputs["rgb"]), self.depth(inputs["depth"]),
+                          self.action(inputs[PREVIOUS_ACTION].long()), self.audio(inputs["audio_levels"])], dim=-1)
+
+
+def relative_poses(memory_poses: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
+    """Poses (..., M, 4) of memory elements relative to the current pose (..., 4) -> (..., M, 5): the element's
+    offset (x forward, y rightward) in the current agent frame, cos and sin of its heading relative to the
+    current one, and exp(-steps since it was stored)."""
+    delta = memory_poses[..., :2] - current[..., None, :2]
+    heading = current[..., None, 2]
+    cos, sin = torch.cos(heading), torch.sin(heading)
+    x = cos * delta[..., 0] - sin * delta[..., 1]  # R(h)^T (G - p), R(h) = [[cos, sin], [-sin, cos]]
+    y = sin * delta[..., 0] + cos * delta[..., 1]
+    turn = memory_poses[..., 2] - heading
+    age = (current[..., None, 3] - memory_poses[..., 3]).clamp_min(0)
+    return torch.stack([x, y, torch.cos(turn), torch.sin(turn), torch.exp(-age)], dim=-1)
+
+
+class SceneMemoryPolicy(ActorCritic):
+    """The scene-memory transformer (module docstring); the decoder query is the current fused element.
+    State: ``memory`` (N, M, element + 4) with the raw poses last, ``valid`` (N, M)."""
+
+    reads_previous_action = True
+
+    def __init__(self, sizes: MemorySizes, memory_size: int, can_stop: bool = True):
+        super().__init__()
+        self.sizes, self.memory_size, self.can_stop = sizes, memory_size, can_stop
+        self.encoder = StepEncoder(sizes)
+        self.pose_encoder = nn.Linear(RELATIVE_POSE_SIZE, sizes.pose_embedding)
+        self.fusion = nn.Sequential(nn.Linear(sizes.element + sizes.pose_embedding, sizes.model), nn.ReLU(),
+                                    nn.Linear(sizes.model, sizes.model))
+        self.transformer = nn.Transformer(sizes.model, sizes.heads, num_encoder_layers=1, num_decoder_layers=1,
+                                          dim_feedforward=sizes.feedforward, dropout=0.0, batch_first=True)
+        self.actor, self.critic = actor_critic_heads(sizes.model, NUM_ACTIONS)
+
+    def initial_state(self, num_envs: int) -> State:
+        return empty_memory(num_envs, self.memory_size, self.sizes.element + POSE_SIZE, self.critic.weight.device)
+
+    def fuse(self, windows: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
+        """Memory windows (T, N, M, element + 4) seen from poses (T, N, 4) -> fused elements (T, N, M, d)."""
+        relative = self.pose_encoder(relative_poses(windows[..., -POSE_SIZE:], poses))
+        return self.fusion(torch.cat([windows[..., :-POSE_SIZE], relative], dim=-1))
+
+    def query(self, fused: torch.Tensor, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The decoder query (T, N, d): the current step's fused element (SMT+Audio)."""
+        return fused[..., -1, :]
+
+    def forward(self, inputs: dict[str, torch.Tensor], state: State, masks: torch.Tensor) -> PolicyOutput:
+        steps, num_envs = masks.shape
+        flat = {key: value.flatten(0, 1) for key, value in inputs.items()}
+        elements = torch.cat([self.encoder(flat), flat["pose"]], dim=-1).view(steps, num_envs, -1)
+        windows, valid, state = memory_windows(state, elements, masks)
+        fused = self.fuse(windows, inputs["pose"])
+        size = windows.shape[2]
+        padding = ~valid.reshape(steps * num_envs, size)
+        encoded = self.transformer.encoder(fused.reshape(steps * num_envs, size, -1), src_key_padding_mask=padding)
+        query = self.query(fused, inputs).reshape(steps * num_envs, 1, -1)
+        decoded = self.transformer.decoder(query, encoded, memory_key_padding_mask=padding)
+        decoded = decoded.view(steps, num_envs, -1)
+        return PolicyOutput(self.mask_stop(self.actor(decoded)), self.critic(decoded).squeeze(-1), state, {})
+
+
+__all__ = ["MEMORY_SIZES", "NO_PREVIOUS_ACTION", "STAGE_MEMORY", "SceneMemoryPolicy", "memory_sizes",
+           "relative_poses"]
