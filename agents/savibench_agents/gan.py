@@ -60,7 +60,7 @@ class GanAgent(PlannerAgent):
         self.reads_category = bool(getattr(self.predictor, "category_input", False))
         if self.reads_category:
             self.observation_keys = (*self.observation_keys, "category")
-        self.budget = {"training_steps": 0, "training_pairs": payload["config"].get("pairs"),
+        self.budget = {"training_steps": 0, "training_pairs": (payload["config"].get("train") or {}).get("pairs"),
                        "training_objective": payload["objective"], "training_preset": payload["preset"],
                        "training_epochs": int(payload["epoch"])}
 

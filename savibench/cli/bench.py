@@ -216,3 +216,37 @@ def imitation(agent: str = typer.Option("chen", "--agent", help="Learning agent 
     table.add_row(f"val Success / SPL ({r['val_episodes']} episodes)", f"{r['success']:.1%} / {r['spl']:.1%}")
     table.add_row("val DTG (m)", f"{r['dtg']:.2f}")
     console.print(table)
+
+
+@app.command()
+def descriptor(location: Path = typer.Option(..., "--location", help="Location predictor checkpoint (RUN_DIR/best.pt "
+                                             "of `savibench data train --module location`)."),
+               category: Path = typer.Option(..., "--category", help="Category predictor checkpoint (`savibench data "
+                                             "train --module category`)."),
+               task: str = typer.Option("unheard", "--task", help="Task name or TOML path."),
+               split: str = typer.Option("test", "--split", help="Split whose episodes are walked."),
+               episodes: int = typer.Option(100, "--episodes", help="Episodes to walk."),
+               walker: str = typer.Option("oracle", "--walker", help="Agent plugin that walks them."),
+               out: Path = typer.Option(None, "--out", help="PNG of error and accuracy against distance."),
+               json_out: Path = typer.Option(None, "--json", help="Write the figures as JSON too.")) -> None:
+    """The goal descriptor as an agent walks: location error and category accuracy, per step and with f_λ."""
+    import json
+
+    from savibench.bench.descriptor import plot_descriptor, run_descriptor_bench
+    from savibench.errors import check_at_least
+
+    check_at_least("--episodes", episodes, 1)
+    with console.status(f"walking {episodes} {task} {split} episodes with {walker}"):
+        r = run_descriptor_bench(str(location), str(category), task, split, episodes, walker)
+    table = Table("", "steps", "location error (m)", r["baseline"] + " (m)", "category accuracy",
+                  title=f"goal descriptor, {task} {split}, {r['episodes']} episodes walked by {walker}")
+    for kind in ("per_step", "aggregated"):
+        s = r[kind]
+        table.add_row(kind.replace("_", " "), f"{s['steps']:,}", f"{s['location_error_m']:.2f}",
+                      f"{s['baseline_error_m']:.2f}", f"{s['category_accuracy']:.1%}")
+    console.print(table)
+    if out is not None:
+        console.print(f"wrote {plot_descriptor(r, out)}")
+    if json_out is not None:
+        json_out.write_text(json.dumps(r, indent=1))
+        console.print(f"wrote {json_out}")

@@ -1,0 +1,134 @@
+"""Benchmark of the goal descriptor as an agent actually walks: location error and category accuracy, per step
+and with the aggregation f_λ, against the geodesic distance to the goal (the SAVi paper's supplementary
+figure; its figures: 8.1 m / 64.5 % with aggregation, 8.4 m / 53.6 % without).
+
+A *walker* agent (any plugin; the oracle by default) plays the task's episodes through the one evaluation
+loop. A recording wrapper hands it only what it declares and, beside it, reads each step's spectrogram and
+pose and the privileged truth (goal offset, category, geodesic distance, whether the target sounds). The
+location predictor f_D^L and the category predictor f_D^C (supervised checkpoints of ``savibench data
+train``) predict on every sounding step; :class:`savibench.goal_estimate.GoalEstimate` aggregates them.
+
+Figures: *per step* is the raw prediction on sounding steps; *aggregated* is f_λ's estimate on every step
+after the first sound (silent ones included: that is what an agent carries). The baseline predicts the
+training pairs' mean offset (their dataset, named in the location checkpoint, when it is in the cache) on the same
+steps.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from savibench.agents import get_plugin, make_agent
+from savibench.data.audio_pairs import AudioPairsSpec, load_audio_pairs
+from savibench.envs.runtime import TaskRuntime
+from savibench.errors import SavibenchError
+from savibench.evaluate import run_episodes
+from savibench.goal_estimate import GoalEstimate
+from savibench.train.supervised import load_supervised_checkpoint, load_trained_module
+
+TRUTH = ("goal_vector", "category", "geodesic_distance", "sound_on")
+DISTANCE_BINS = (0.0, 4.0, 8.0, 12.0, 16.0, 20.0, 30.0, np.inf)
+
+
+class _Recorder:
+    """Wraps a walker agent: the walker acts; each step's descriptor inputs and the truth are recorded."""
+
+    def __init__(self, walker, location: torch.nn.Module, category: torch.nn.Module):
+        self.walker, self.location, self.category = walker, location, category
+        self.name = walker.name
+        self.observation_keys = tuple(dict.fromkeys((*walker.observation_keys, "spectrogram", "pose")))
+        self.privileged_keys = tuple(dict.fromkeys((*walker.privileged_keys, *TRUTH)))
+        self.estimate = GoalEstimate()
+        self.rows: list[dict[str, np.ndarray]] = []
+
+    def begin_episode(self, env_index: int, seed: int) -> None:
+        self.walker.begin_episode(env_index, seed)
+        self.estimate.reset(env_index)
+
+    @torch.inference_mode()
+    def act(self, env_indices: list[int], observations: dict[str, np.ndarray], privileged: list[dict]) -> np.ndarray:
+        spectrogram = torch.as_tensor(np.asarray(observations["spectrogram"], dtype=np.float32))
+        offsets = self.location(spectrogram).double().numpy()
+        logits = self.category(spectrogram).double().numpy()
+        sounding = np.array([bool(p["sound_on"]) for p in privileged])
+        poses = np.asarray(observations["pose"], dtype=np.float64)
+        self.estimate.update(env_indices, poses, sounding, offsets, logits)
+        self.rows.append({"offset": offsets, "aggregated": self.estimate.locations(env_indices, poses),
+                          "category": logits.argmax(1), "aggregated_category": self.estimate.categories(
+                              env_indices).argmax(1), "heard": self.estimate.heard[np.asarray(env_indices)].copy(),
+                          "sounding": sounding, "true_offset": np.array([p["goal_vector"][:2] for p in privileged]),
+                          "true_category": np.array([p["category"] for p in privileged]),
+                          "distance": np.array([p["geodesic_distance"] for p in privileged])})
+        own = {key: observations[key] for key in self.walker.observation_keys}
+        return self.walker.act(env_indices, own, [{k: p[k] for k in self.walker.privileged_keys} for p in privileged])
+
+
+def train_mean_offset(location_checkpoint: str) -> tuple[np.ndarray, str]:
+    """The mean goal offset of the location predictor's training pairs and a label for it; (0, 0) when that
+    dataset is not in this machine's cache (the label says so)."""
+    config = load_supervised_checkpoint(location_checkpoint)["config"]
+    try:
+        pairs = load_audio_pairs(AudioPairsSpec(**config["train"]))
+    except (SavibenchError, KeyError, TypeError):
+        return np.zeros(2), "predict (0, 0)"
+    return pairs.goal_offset.double().mean(0).numpy(), "predict the train mean"
+
+
+def _scores(rows: dict[str, np.ndarray], mask: np.ndarray, predicted: str, category: str,
+            baseline: np.ndarray) -> dict[str, float]:
+    error = np.hypot(*(rows[predicted][mask] - rows["true_offset"][mask]).T)
+    base = np.hypot(*(baseline - rows["true_offset"][mask]).T)
+    return {"steps": int(mask.sum()), "location_error_m": float(error.mean()) if mask.any() else float("nan"),
+            "baseline_error_m": float(base.mean()) if mask.any() else float("nan"),
+            "category_accuracy": float(np.mean(rows[category][mask] == rows["true_category"][mask]))
+            if mask.any() else float("nan")}
+
+
+def run_descriptor_bench(location_checkpoint: str, category_checkpoint: str, task: str = "unheard",
+                         split: str = "test", episodes: int = 100, walker: str = "oracle", seed: int = 0,
+                         num_envs: int = 16) -> dict:
+    """Walk ``episodes`` of ``task``'s ``split`` with ``walker``; the descriptor's figures (module docstring)."""
+    location, category = load_trained_module(location_checkpoint), load_trained_module(category_checkpoint)
+    recorder = _Recorder(make_agent(get_plugin(walker).load()), location.float(), category.float())
+    runtime = TaskRuntime(task, split=split)
+    records: list[dict] = []
+    run_episodes(recorder, runtime, runtime.episodes[:episodes], seed, False, num_envs, records.append)
+    rows = {key: np.concatenate([row[key] for row in recorder.rows]) for key in recorder.rows[0]}
+    baseline, baseline_name = train_mean_offset(location_checkpoint)
+    sounding, heard = rows["sounding"], rows["heard"]
+    bins = np.digitize(rows["distance"], DISTANCE_BINS[1:-1])
+    by_distance = [{"from_m": DISTANCE_BINS[b], "to_m": DISTANCE_BINS[b + 1],
+                    "per_step": _scores(rows, sounding & (bins == b), "offset", "category", baseline),
+                    "aggregated": _scores(rows, heard & (bins == b), "aggregated", "aggregated_category", baseline)}
+                   for b in range(len(DISTANCE_BINS) - 1)]
+    return {"task": task, "split": split, "episodes": len(records), "walker": walker,
+            "location_checkpoint": str(location_checkpoint), "category_checkpoint": str(category_checkpoint),
+            "baseline": baseline_name, "baseline_offset": baseline.tolist(),
+            "per_step": _scores(rows, sounding, "offset", "category", baseline),
+            "aggregated": _scores(rows, heard, "aggregated", "aggregated_category", baseline),
+            "by_distance": by_distance}
+
+
+def plot_descriptor(result: dict, out: Path) -> Path:
+    """Location error and category accuracy against geodesic distance, per step and aggregated (PNG)."""
+    import matplotlib.pyplot as plt
+
+    from savibench.figures import save_figure
+
+    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
+    centres = [min(b["to_m"], b["from_m"] + 5.0) / 2 + b["from_m"] / 2 for b in result["by_distance"]]
+    for kind, style in (("per_step", "o-"), ("aggregated", "s-")):
+        left.plot(centres, [b[kind]["location_error_m"] for b in result["by_distance"]], style, label=kind)
+        right.plot(centres, [b[kind]["category_accuracy"] * 100 for b in result["by_distance"]], style, label=kind)
+    left.plot(centres, [b["per_step"]["baseline_error_m"] for b in result["by_distance"]], "k--",
+              label=result["baseline"])
+    left.set(xlabel="geodesic distance to the goal (m)", ylabel="location error (m)")
+    right.set(xlabel="geodesic distance to the goal (m)", ylabel="category accuracy (%)")
+    left.legend()
+    right.legend()
+    figure.suptitle(f"goal descriptor on {result['task']} {result['split']}, {result['episodes']} episodes walked by "
+                    f"{result['walker']}")
+    return save_figure(figure, out)

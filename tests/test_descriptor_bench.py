@@ -1,0 +1,52 @@
+"""``savibench bench descriptor``: the goal descriptor scored as an agent walks test episodes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from test_supervised import CONFIG, TINY, pairs, tiny_width  # noqa: F401 - fixtures
+
+from savibench.bench import descriptor as bench
+from savibench.train.supervised import CategoryObjective, LocationObjective, train_supervised
+
+
+class Constant(torch.nn.Module):
+    """A 'predictor' that always answers the same offset."""
+
+    def __init__(self, value):
+        super().__init__()
+        self.value = torch.tensor(value, dtype=torch.float32)
+
+    def forward(self, spectrogram, category=None):
+        return self.value.expand(len(spectrogram), -1)
+
+
+@pytest.fixture(scope="module")
+def checkpoints(pairs, tmp_path_factory):  # noqa: F811 - the fixture of test_supervised
+    train, val = pairs
+    root = tmp_path_factory.mktemp("descriptor")
+    config = CONFIG.__class__(**{**CONFIG.__dict__, "epochs": 1})
+    for objective in (LocationObjective(), CategoryObjective()):
+        train_supervised(objective, train, val, root / objective.name, config)
+    return str(root / "location" / "best.pt"), str(root / "category" / "best.pt")
+
+
+def test_the_descriptor_bench_scores_sounding_and_aggregated_steps_by_distance(checkpoints, tmp_path, monkeypatch):
+    location, category = checkpoints
+    r = bench.run_descriptor_bench(location, category, episodes=2, num_envs=2)
+    assert r["episodes"] == 2 and r["per_step"]["steps"] > 0
+    assert r["aggregated"]["steps"] >= r["per_step"]["steps"]  # silent steps after the first sound count too
+    for kind in ("per_step", "aggregated"):
+        assert sum(b[kind]["steps"] for b in r["by_distance"]) == r[kind]["steps"]
+        assert 0.0 <= r[kind]["category_accuracy"] <= 1.0 and np.isfinite(r[kind]["location_error_m"])
+    assert r["baseline"] == "predict the train mean" and len(r["baseline_offset"]) == 2
+    assert bench.plot_descriptor(r, tmp_path / "descriptor.png").stat().st_size > 10_000
+    # A predictor that answers the train mean scores exactly the baseline on the sounding steps.
+    mean = r["baseline_offset"]
+    real_load = bench.load_trained_module
+    monkeypatch.setattr(bench, "load_trained_module",
+                        lambda path: Constant(mean) if path == location else real_load(path))
+    constant = bench.run_descriptor_bench(location, category, episodes=2, num_envs=2)
+    assert constant["per_step"]["location_error_m"] == pytest.approx(constant["per_step"]["baseline_error_m"])
+    assert constant["per_step"]["steps"] == r["per_step"]["steps"]  # the same walk (the oracle is deterministic)
