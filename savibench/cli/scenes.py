@@ -57,7 +57,8 @@ def list_scenes(split: str = typer.Option(None, "--split", help="Only this split
 def stats(split: str = SPLIT, preset: str = PRESET,
           limit: int = typer.Option(None, "--limit", help="Only the first N scenes."),
           seed: int = typer.Option(0, "--seed", help="Seed of the random-walk simulation.")) -> None:
-    """Measure scenes: nodes, rooms, objects, instances per category, random-walk success."""
+    """Measure scenes: nodes, rooms by type, doors and wide openings, openings from start to goal, objects,
+    instances per category, random-walk success."""
     from savibench.sim.stats import scene_statistics
 
     check_split(split)
@@ -70,19 +71,34 @@ def stats(split: str = SPLIT, preset: str = PRESET,
         for i in range(count):
             rows.append(scene_statistics(navigation_scene(split, i, preset), rng))
             bar.advance(task)
-    table = Table("scene", "nodes", "rooms", "objects", "categories", "inst/category", "goal has twin",
-                  "random walk SR", title=f"{preset} {split}: random walker with perfect stopping, 500 steps")
+    columns = ("nodes", "rooms", "doors", "wide_openings", "objects", "categories", "instances_per_category",
+               "goal_has_other_instance", "random_walk_success")
+    formats = ("{:.0f}", "{:.1f}", "{:.1f}", "{:.1f}", "{:.0f}", "{:.1f}", "{:.2f}", "{:.0%}", "{:.1%}")
+    table = Table("scene", "nodes", "rooms", "doors", "wide", "objects", "categories", "inst/category",
+                  "goal has twin", "random walk SR",
+                  title=f"{preset} {split}: random walker with perfect stopping, 500 steps")
     for r in rows:
-        table.add_row(r["scene_id"], str(r["nodes"]), str(r["rooms"]), str(r["objects"]), str(r["categories"]),
-                      f"{r['instances_per_category']:.2f}", f"{r['goal_has_other_instance']:.0%}",
-                      f"{r['random_walk_success']:.1%}")
-    mean = {k: float(np.nanmean([r[k] for r in rows])) for k in
-            ("nodes", "rooms", "objects", "categories", "instances_per_category", "goal_has_other_instance",
-             "random_walk_success")}
-    table.add_row("mean", f"{mean['nodes']:.0f}", f"{mean['rooms']:.1f}", f"{mean['objects']:.0f}",
-                  f"{mean['categories']:.1f}", f"{mean['instances_per_category']:.2f}",
-                  f"{mean['goal_has_other_instance']:.0%}", f"{mean['random_walk_success']:.1%}", style="bold")
+        table.add_row(r["scene_id"], *(f.format(r[c]) for c, f in zip(columns, formats, strict=True)))
+    table.add_row("mean", *(f.format(float(np.nanmean([r[c] for r in rows])))
+                            for c, f in zip(columns, formats, strict=True)), style="bold")
     console.print(table)
+    console.print(_room_table(rows, f"{preset} {split}: rooms by type"))
+    crossed = np.concatenate([np.asarray(r["openings_on_path"], dtype=int) for r in rows])
+    if len(crossed):
+        shares = ", ".join(f"{k}: {np.mean(crossed == k):.0%}" for k in range(5)) + f", 5+: {np.mean(crossed >= 5):.0%}"
+        console.print(f"openings (doors + wide openings) on the shortest path from an episode-like start to the goal, "
+                      f"{len(crossed):,} starts: mean {crossed.mean():.2f}; {shares}")
+
+
+def _room_table(rows: list[dict], title: str) -> Table:
+    """Rooms of each type per home and their floor areas, over the measured scenes."""
+    table = Table("room type", "per home", "area mean (m²)", "area range (m²)", title=title)
+    types = sorted({t for r in rows for t in r["room_types"]})
+    for room_type in types:
+        areas = [a for r in rows for a in r["room_areas"].get(room_type, [])]
+        table.add_row(room_type.replace("_", " "), f"{len(areas) / len(rows):.1f}", f"{np.mean(areas):.1f}",
+                      f"{min(areas)}-{max(areas)}")
+    return table
 
 
 @app.command()

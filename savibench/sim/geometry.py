@@ -6,13 +6,17 @@ wall colour is what the camera sees from inside it.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import trimesh
 
 from savibench.sim.layout import FloorPlan
 from savibench.sim.objects import CEILING_COLOUR, DOOR_FRAME_COLOUR, object_mesh, room_colours
-from savibench.sim.placement import Placement
-from savibench.sim.types import DOOR_HEIGHT, WALL_THICKNESS
+from savibench.sim.types import WALL_THICKNESS
+
+if TYPE_CHECKING:
+    from savibench.sim.placement import Placement
 
 
 def _box(lo: tuple[float, float, float], hi: tuple[float, float, float], colour: np.ndarray) -> trimesh.Trimesh:
@@ -34,8 +38,8 @@ def _wall_runs(plan: FloorPlan) -> list[tuple[int, float, float, float, int]]:
     w, h = cr.shape
     opened = set()
     for door in plan.doorways:
-        opened.add((door.axis, door.center[0] if door.axis == 1 else door.center[1],
-                    np.floor(door.center[1] if door.axis == 1 else door.center[0])))
+        for ex, ey in door.edge_centres:
+            opened.add((door.axis, float(ex if door.axis == 1 else ey), float(np.floor(ey if door.axis == 1 else ex))))
     units: dict[tuple[int, float, int], list[int]] = {}
     for axis in (0, 1):
         lines = range(h + 1) if axis == 0 else range(w + 1)
@@ -67,6 +71,32 @@ def _wall_runs(plan: FloorPlan) -> list[tuple[int, float, float, float, int]]:
     return runs
 
 
+def wall_boxes(plan: FloorPlan) -> list[tuple[np.ndarray, np.ndarray, int]]:
+    """The solid boxes of a plan's walls as (lo (3,), hi (3,), room id or -1), lintels over doorways included.
+
+    Each wall half-slab carries the room it faces (its colour); a lintel carries -1. Wide openings reach
+    the ceiling and so have no lintel.
+    """
+    half = WALL_THICKNESS / 2
+    boxes = []
+    for axis, line, start, end, code in _wall_runs(plan):
+        room, side = divmod(code, 2)
+        lo_off, hi_off = (0.0, half) if side == 1 else (-half, 0.0)
+        if axis == 0:
+            lo, hi = (start - half, line + lo_off, 0.0), (end + half, line + hi_off, plan.height)
+        else:
+            lo, hi = (line + lo_off, start - half, 0.0), (line + hi_off, end + half, plan.height)
+        boxes.append((np.array(lo), np.array(hi), room))
+    for door in plan.doorways:
+        if door.height >= plan.height:
+            continue
+        (ax, ay), (bx, by) = door.endpoints
+        lo = (min(ax, bx) - half * (door.axis == 1), min(ay, by) - half * (door.axis == 0), door.height)
+        hi = (max(ax, bx) + half * (door.axis == 1), max(ay, by) + half * (door.axis == 0), plan.height)
+        boxes.append((np.array(lo), np.array(hi), -1))
+    return boxes
+
+
 def architecture_mesh(plan: FloorPlan, rng: np.random.Generator) -> trimesh.Trimesh:
     """Floors, ceilings and walls (with doorway lintels) of a floor plan, coloured by room type."""
     colours = {room.id: room_colours(room.type, rng) for room in plan.rooms}
@@ -75,20 +105,8 @@ def architecture_mesh(plan: FloorPlan, rng: np.random.Generator) -> trimesh.Trim
         x0, y0, x1, y1 = room.bounds
         parts.append(_box((x0, y0, -0.05), (x1, y1, 0.0), colours[room.id][0]))
         parts.append(_box((x0, y0, plan.height), (x1, y1, plan.height + 0.05), CEILING_COLOUR))
-    half = WALL_THICKNESS / 2
-    for axis, line, start, end, code in _wall_runs(plan):
-        room, side = divmod(code, 2)
-        lo_off, hi_off = (0.0, half) if side == 1 else (-half, 0.0)
-        colour = colours[room][1]
-        if axis == 0:
-            parts.append(_box((start - half, line + lo_off, 0.0), (end + half, line + hi_off, plan.height), colour))
-        else:
-            parts.append(_box((line + lo_off, start - half, 0.0), (line + hi_off, end + half, plan.height), colour))
-    for door in plan.doorways:
-        (ax, ay), (bx, by) = door.endpoints
-        lo = (min(ax, bx) - half * (door.axis == 1), min(ay, by) - half * (door.axis == 0), DOOR_HEIGHT)
-        hi = (max(ax, bx) + half * (door.axis == 1), max(ay, by) + half * (door.axis == 0), plan.height)
-        parts.append(_box(lo, hi, DOOR_FRAME_COLOUR))
+    for lo, hi, room in wall_boxes(plan):
+        parts.append(_box(lo, hi, colours[room][1] if room >= 0 else DOOR_FRAME_COLOUR))
     return trimesh.util.concatenate(parts)
 
 

@@ -1,10 +1,18 @@
-"""Floor plans: rectangular rooms on the 1 m grid, typed by purpose, joined by 1 m doorways.
+"""Floor plans: rectangular rooms on the 1 m grid, typed by purpose, joined by doorways and wide openings.
 
 A home is a W x H block of 1 m cells. It is cut by 2 m hallways and then split recursively (a
 binary space partition on integer lines) into rooms; every wall therefore lies on an integer line
 and every doorway is one cell edge wide, so the nodes on either side of a doorway are joined by a
-straight grid edge through its centre. Doorways form a random spanning tree over adjacent rooms
-(so every room is reachable) plus a few extra loops.
+straight grid edge through its centre. The rooms get a real home's mix of types (:func:`room_mix`):
+the largest is the living room, a dining room and the kitchen are chosen next to it where the plan
+allows, bathrooms and laundries/closets take the smallest rooms.
+
+In an open-plan home (a share :attr:`ScenePreset.open_plan_share` of homes) every pair of adjacent
+open-plan rooms (:data:`~savibench.sim.semantics.OPEN_PLAN_ROOM_TYPES`: living, dining, kitchen,
+hallways) is joined by a wide opening of 2-4 cell edges that reaches the ceiling; the rooms stay
+rectangles, so the acoustics see each as a box and each opening as a wide portal. All other rooms are
+joined by 1 m doorways forming a random spanning tree over adjacent rooms (so every room is
+reachable) plus a few extra loops.
 """
 
 from __future__ import annotations
@@ -14,9 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from savibench.sim.presets import ScenePreset
-from savibench.sim.types import Doorway, Room
+from savibench.sim.semantics import OPEN_PLAN_ROOM_TYPES
+from savibench.sim.types import DOOR_WIDTH, WIDE_OPENING, Doorway, Room
 
 Rect = tuple[int, int, int, int]  # x0, y0, x1, y1 on integer wall lines
+_STRIP_SHARE = 0.35  # of splits that cut a strip of the minimum room side off one end
 
 
 @dataclass(frozen=True)
@@ -47,7 +57,10 @@ def _partition(rect: Rect, preset: ScenePreset, rng: np.random.Generator) -> lis
         return [rect]
     axis = 0 if (w >= h and 0 in can_split) or 1 not in can_split else 1
     lo, side = (x0, w) if axis == 0 else (y0, h)
-    at = lo + int(rng.integers(m, side - m + 1))
+    if rng.random() < _STRIP_SHARE:  # a narrow strip at one end: room for bathrooms and closets
+        at = lo + (m if rng.random() < 0.5 else side - m)
+    else:
+        at = lo + int(rng.integers(m, side - m + 1))
     a, b = _split_rect(rect, axis, at)
     return _partition(a, preset, rng) + _partition(b, preset, rng)
 
@@ -72,28 +85,64 @@ def _carve_corridors(rect: Rect, count: int, rng: np.random.Generator) -> tuple[
     return hallways, blocks
 
 
-_SMALL_ROOM_TYPES = ("bathroom", "laundry", "office", "bathroom", "laundry")
-_OTHER_ROOM_TYPES = ("bedroom", "bedroom", "bedroom", "bathroom", "dining_room", "office", "gym",
-                     "living_room")  # fmt: skip
+def room_mix(count: int, rng: np.random.Generator) -> tuple[list[str], list[str], list[str]]:
+    """The room types of a home of ``count`` rooms besides hallways, as (large, small, middle) lists.
+
+    Large (the largest rooms, largest first): the living room, a dining room from 5 rooms on and a second
+    lounge from 14; the kitchen is listed first among the middle rooms. Small (the smallest rooms):
+    bathrooms, about one per two bedrooms, and one or two laundries/closets. Middle: the kitchen, at most
+    two offices, a gym in homes of 16 rooms or more, and bedrooms.
+    """
+    large = ["living_room"] + ["dining_room"] * (count >= 5) + ["living_room"] * (count >= 14)
+    rest = count - len(large) - 1  # the kitchen
+    bathrooms = max(1, round(rest * 0.3)) if rest > 1 else rest
+    laundries = int(rest >= 5) + int(rest >= 12)
+    offices = min(2, max(0, rest - bathrooms - laundries - 2) // 3)
+    gyms = int(count >= 16)
+    bedrooms = rest - bathrooms - laundries - offices - gyms
+    small = ["bathroom"] * bathrooms + ["laundry"] * laundries
+    middle = ["office"] * offices + ["gym"] * gyms + ["bedroom"] * bedrooms
+    rng.shuffle(small)
+    rng.shuffle(middle)
+    return large, small, ["kitchen"] * (count > len(large)) + middle
 
 
-def _assign_types(rects: list[Rect], rng: np.random.Generator) -> list[str]:
-    """Largest room is the living room; then one kitchen, bedroom and bathroom; the rest by prior."""
-    areas = np.array([(r[2] - r[0]) * (r[3] - r[1]) for r in rects])
-    order = np.argsort(-areas, kind="stable")
-    types = [""] * len(rects)
-    required = ["living_room", "kitchen", "bedroom"]
-    for rank, i in enumerate(order):
-        if rank < len(required):
-            types[i] = required[rank]
-    smallest = [i for i in order[::-1] if not types[i]]
-    if smallest:
-        types[smallest[0]] = "bathroom"
-    for i in order:
-        if types[i]:
-            continue
-        pool = _SMALL_ROOM_TYPES if areas[i] <= 9 else _OTHER_ROOM_TYPES
-        types[i] = pool[int(rng.integers(len(pool)))]
+def _assign_types(rects: list[Rect], neighbours: dict[int, set[int]], rng: np.random.Generator) -> list[str]:
+    """Types for ``rects`` by :func:`room_mix`: the living area's rooms chosen next to each other where possible.
+
+    ``neighbours`` may name hallways too (ids from ``len(rects)`` on): a room next to a hallway is the
+    second choice for the dining room and kitchen, after one next to the living room or dining room.
+    """
+    count = len(rects)
+    areas = [(r[2] - r[0]) * (r[3] - r[1]) for r in rects]
+    large, small, middle = room_mix(count, rng)
+    types = [""] * count
+
+    def largest(indices) -> int | None:
+        free = [i for i in indices if i < count and not types[i]]
+        return max(free, key=lambda i: (areas[i], -i)) if free else None
+
+    def largest_next_to(rooms: set[int]) -> int:
+        near = set().union(*(neighbours.get(i, set()) for i in rooms))
+        hallways = {i for i in neighbours if i >= count}
+        by_hallways = set().union(*(neighbours.get(i, set()) for i in hallways))
+        for candidates in (near, by_hallways, range(count)):
+            if (chosen := largest(candidates)) is not None:
+                return chosen
+        raise AssertionError("no free room left")
+
+    living_area: set[int] = set()
+    for room_type in large:
+        chosen = largest_next_to(living_area) if room_type == "dining_room" else largest(range(count))
+        types[chosen] = room_type
+        living_area.add(chosen)
+    smallest_first = sorted((i for i in range(count) if not types[i]), key=lambda i: (areas[i], i))
+    for i, room_type in zip(smallest_first, small, strict=False):
+        types[i] = room_type
+    if middle and middle[0] == "kitchen":
+        types[largest_next_to(living_area)] = middle.pop(0)
+    for i, room_type in zip([i for i in range(count) if not types[i]], middle, strict=True):
+        types[i] = room_type
     return types
 
 
@@ -120,14 +169,37 @@ def _pick_door_edge(edges: list[tuple[float, float, int]], rng: np.random.Genera
     return inner[int(rng.integers(len(inner)))]
 
 
-def _place_doorways(rooms: list[Room], cell_room: np.ndarray, preset: ScenePreset,
+def _pick_opening(edges: list[tuple[float, float, int]], rng: np.random.Generator) -> tuple[float, float, int, int]:
+    """A wide opening along a shared wall of at least 2 edges: (centre x, centre y, axis, width in edges).
+
+    2-4 edges wide, clear of the wall's corners where the wall is long enough.
+    """
+    edges = sorted(edges)
+    width = int(rng.integers(2, min(4, len(edges)) + 1))
+    first = 1 if len(edges) - width >= 2 else 0
+    start = int(rng.integers(first, len(edges) - width - first + 1))
+    run = np.array([e[:2] for e in edges[start:start + width]])
+    (cx, cy), axis = run.mean(axis=0), edges[0][2]
+    return float(cx), float(cy), axis, width
+
+
+def _open_pairs(rooms: list[Room], shared: dict, open_plan: bool) -> set[tuple[int, int]]:
+    """The adjacent pairs of open-plan rooms that a wide opening joins (none in a closed home)."""
+    if not open_plan:
+        return set()
+    return {pair for pair, edges in shared.items() if len(edges) >= 2
+            and all(rooms[r].type in OPEN_PLAN_ROOM_TYPES for r in pair)}
+
+
+def _place_doorways(rooms: list[Room], cell_room: np.ndarray, preset: ScenePreset, open_plan: bool,
                     rng: np.random.Generator) -> list[Doorway]:
-    """A random spanning tree of doorways over adjacent rooms, plus extra loops.
+    """Wide openings between the open-plan rooms, then a random spanning tree of doorways, plus extra loops.
 
     Bathrooms are leaves where the plan allows (one doorway, from a room that is not a bathroom), so
     nobody walks through a bathroom to reach the rest of the home; hallways are joined first.
     """
     shared = _shared_edges(cell_room)
+    openings = _open_pairs(rooms, shared, open_plan)
     pairs = sorted(shared)
     rng.shuffle(pairs)
     pairs = sorted(pairs, key=lambda p: -int(any(rooms[r].type == "hallway" for r in p)))
@@ -142,11 +214,13 @@ def _place_doorways(rooms: list[Room], cell_room: np.ndarray, preset: ScenePrese
     def bathrooms(pair) -> int:
         return sum(rooms[r].type == "bathroom" for r in pair)
 
+    for a, b in openings:
+        parent[find(a)] = find(b)
     chosen, has_door = [], set()
     for wanted in (0, 1, 2):  # first the home without bathrooms, then one door per bathroom, then the rest
         for pair in pairs:
-            if bathrooms(pair) != wanted or (wanted == 1 and any(r in has_door for r in pair
-                                                                  if rooms[r].type == "bathroom")):
+            if pair in openings or bathrooms(pair) != wanted or (
+                    wanted == 1 and any(r in has_door for r in pair if rooms[r].type == "bathroom")):
                 continue
             ra, rb = find(pair[0]), find(pair[1])
             if ra != rb:
@@ -156,28 +230,47 @@ def _place_doorways(rooms: list[Room], cell_room: np.ndarray, preset: ScenePrese
             elif wanted == 0 and rng.random() < preset.extra_door_probability:
                 chosen.append(pair)
     doorways = []
-    for pair in sorted(chosen):
-        cx, cy, axis = _pick_door_edge(shared[pair], rng)
-        doorways.append(Doorway(id=len(doorways), rooms=pair, center=(cx, cy), axis=axis))
+    for pair in sorted(set(chosen) | openings):
+        if pair in openings:
+            cx, cy, axis, width = _pick_opening(shared[pair], rng)
+            doorways.append(Doorway(id=len(doorways), rooms=pair, center=(cx, cy), axis=axis, width=float(width),
+                                    height=rooms[pair[0]].height, kind=WIDE_OPENING))
+        else:
+            cx, cy, axis = _pick_door_edge(shared[pair], rng)
+            doorways.append(Doorway(id=len(doorways), rooms=pair, center=(cx, cy), axis=axis, width=DOOR_WIDTH))
     return doorways
 
 
+def _neighbours(cell_room: np.ndarray) -> dict[int, set[int]]:
+    """Rooms sharing a wall with each room."""
+    result: dict[int, set[int]] = {}
+    for a, b in _shared_edges(cell_room):
+        result.setdefault(a, set()).add(b)
+        result.setdefault(b, set()).add(a)
+    return result
+
+
+def _cells_of(rects: list[Rect], width: int, depth: int) -> np.ndarray:
+    cell_room = np.full((width, depth), -1, dtype=np.int32)
+    for k, (x0, y0, x1, y1) in enumerate(rects):
+        cell_room[x0:x1, y0:y1] = k
+    return cell_room
+
+
 def generate_floor_plan(preset: ScenePreset, rng: np.random.Generator) -> FloorPlan:
-    """Generate a home's rooms and doorways for ``preset`` from ``rng``."""
+    """Generate a home's rooms, wide openings and doorways for ``preset`` from ``rng``."""
     width = int(rng.integers(preset.width[0], preset.width[1] + 1))
     depth = int(rng.integers(preset.depth[0], preset.depth[1] + 1))
     hallways, blocks = _carve_corridors((0, 0, width, depth), preset.corridors, rng)
     rects = [r for block in blocks for r in _partition(block, preset, rng)]
-    types = _assign_types(rects, rng) + ["hallway"] * len(hallways)
+    cell_room = _cells_of(rects + hallways, width, depth)
+    types = _assign_types(rects, _neighbours(cell_room), rng) + ["hallway"] * len(hallways)
     rects += hallways
     height = float(np.round(rng.uniform(2.6, 3.0), 2))
     rooms = [Room(id=k, type=t, bounds=r, height=height, absorption=float(np.round(rng.uniform(0.1, 0.35), 3)))
              for k, (r, t) in enumerate(zip(rects, types, strict=True))]
-    cell_room = np.full((width, depth), -1, dtype=np.int32)
-    for room in rooms:
-        x0, y0, x1, y1 = room.bounds
-        cell_room[x0:x1, y0:y1] = room.id
-    doorways = _place_doorways(rooms, cell_room, preset, rng)
+    open_plan = bool(rng.random() < preset.open_plan_share)
+    doorways = _place_doorways(rooms, cell_room, preset, open_plan, rng)
     return FloorPlan(rooms=tuple(rooms), doorways=tuple(doorways), cell_room=cell_room, height=height)
 
 

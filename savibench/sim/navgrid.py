@@ -19,16 +19,16 @@ _STEPS = ((1, 0), (0, 1), (-1, 0), (0, -1))  # cell offsets of headings 0..3
 
 
 def door_edges(doorways: tuple[Doorway, ...] | list[Doorway]) -> set[tuple[int, int, int, int]]:
-    """The cell pairs (i, j, i2, j2) that each doorway opens, in both directions."""
+    """The cell pairs (i, j, i2, j2) that each doorway or wide opening opens, in both directions."""
     opened = set()
     for door in doorways:
-        cx, cy = door.center
-        if door.axis == 1:  # wall along y at x = cx: joins cells (cx-1, j) and (cx, j)
-            a, b = (int(cx) - 1, int(np.floor(cy))), (int(cx), int(np.floor(cy)))
-        else:
-            a, b = (int(np.floor(cx)), int(cy) - 1), (int(np.floor(cx)), int(cy))
-        opened.add((*a, *b))
-        opened.add((*b, *a))
+        for ex, ey in door.edge_centres:
+            if door.axis == 1:  # wall along y at x = ex: joins cells (ex-1, j) and (ex, j)
+                a, b = (round(ex) - 1, int(np.floor(ey))), (round(ex), int(np.floor(ey)))
+            else:
+                a, b = (int(np.floor(ex)), round(ey) - 1), (int(np.floor(ex)), round(ey))
+            opened.add((*a, *b))
+            opened.add((*b, *a))
     return opened
 
 

@@ -1,9 +1,12 @@
 """Placing object instances in rooms by room-type priors, without cutting the home apart.
 
-Objects stand with their back against a wall (or free in the room for tables and gym equipment);
-a placement is kept only if the agent can still reach every free cell of the home and the new
-object has at least one view point. Placement order and attempts come from the scene's rng, so
-the same seed always gives the same furniture.
+Objects stand with their back against a wall (or free in the room for tables and gym equipment).
+A placement is kept only if the agent can still reach every free cell of the home and the new object
+and every object near it keep a view point that sees them (:mod:`savibench.sim.visibility`); a rejected
+candidate is tried elsewhere in the room (moved), and after its attempts run out it is dropped. Every
+room first gets the objects its type requires (:data:`~savibench.sim.semantics.REQUIRED_OBJECTS`), with
+more attempts. Placement order and attempts come from the scene's rng, so the same seed always gives
+the same furniture.
 """
 
 from __future__ import annotations
@@ -13,14 +16,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from savibench.sim import navgrid
+from savibench.sim.geometry import wall_boxes
 from savibench.sim.layout import FloorPlan
 from savibench.sim.objects import WALL_MOUNTED, mount_height, object_size
 from savibench.sim.presets import ScenePreset
-from savibench.sim.semantics import ROOM_PRIORS
+from savibench.sim.semantics import REQUIRED_OBJECTS, ROOM_PRIORS
 from savibench.sim.types import Room
+from savibench.sim.visibility import object_box, visible_nodes
 
 FREE_STANDING = {"table": 0.6, "gym_equipment": 0.5, "stool": 0.5, "chair": 0.4, "plant": 0.2}
 _ATTEMPTS = 12
+_REQUIRED_ATTEMPTS = 60  # for the first instance of a category the room type requires
 _GAP = 0.05  # m between footprints
 
 
@@ -34,6 +40,11 @@ class Placement:
     rotation: int  # k quarter turns counter-clockwise; k = 0 puts the object's back towards +y
     size: tuple[float, float, float]  # local (size_x, size_y, height)
     base: float  # z of the object's bottom
+
+    @property
+    def box(self) -> np.ndarray:
+        """(6,) its axis-aligned box (x0, y0, z0, x1, y1, z1)."""
+        return object_box(self.footprint, self.base, self.size[2])
 
 
 def _overlaps(rect: np.ndarray, others: np.ndarray, gap: float = _GAP) -> bool:
@@ -82,46 +93,92 @@ def _fits(p: Placement, room: Room, floor_rects: np.ndarray, wall_rects: np.ndar
     return not _overlaps(rect, floor_rects) and not _overlaps(rect, door_cells, gap=0.0)
 
 
-def _still_navigable(plan: FloorPlan, walls: np.ndarray, obstacles: np.ndarray, footprints: np.ndarray) -> bool:
-    """Every free cell is in one component, every room keeps a cell, every object keeps a view point."""
+def _navigable_cells(plan: FloorPlan, walls: np.ndarray, obstacles: np.ndarray) -> np.ndarray | None:
+    """Node positions (M, 3) if every free cell is in one component and every room keeps a cell, else None."""
     cells, forward = navgrid.cell_graph(plan.cell_room, walls, obstacles)
     if len(cells) == 0 or navgrid.components(forward).max() != 0:
-        return False
+        return None
     rooms_with_cells = np.unique(plan.cell_room[cells[:, 0], cells[:, 1]])
     if len(rooms_with_cells) != len(plan.rooms):
-        return False
-    gaps = navgrid.footprint_distance(cells + 0.5, footprints)
-    return bool((gaps <= navgrid.VIEW_RADIUS + 1e-9).any(axis=1).all())
+        return None
+    return np.column_stack([cells + 0.5, np.zeros(len(cells))])
+
+
+def _all_seen(nodes: np.ndarray, boxes: np.ndarray, structure: np.ndarray, new: np.ndarray) -> bool:
+    """Whether the new box and every box near it (the others cannot change) keep a node that sees them."""
+    everything = np.vstack([boxes, new[None]])
+    margin = navgrid.VIEW_RADIUS + 1.0
+    near = np.nonzero((everything[:, 0] <= new[3] + margin) & (everything[:, 3] >= new[0] - margin)
+                      & (everything[:, 1] <= new[4] + margin) & (everything[:, 4] >= new[1] - margin))[0]
+    for k in near[::-1]:  # the new box first
+        occluders = np.vstack([structure, np.delete(everything, k, axis=0)])
+        if len(visible_nodes(nodes, everything[k], occluders)) == 0:
+            return False
+    return True
+
+
+def seen_view_points(plan: FloorPlan, placements: list[Placement], node_positions: np.ndarray) -> list[np.ndarray]:
+    """Per placement, the indices of the nodes that are its view points (see :mod:`savibench.sim.visibility`)."""
+    structure = _structure_boxes(plan)
+    boxes = np.array([p.box for p in placements], dtype=float).reshape(-1, 6)
+    return [visible_nodes(node_positions, boxes[k], np.vstack([structure, np.delete(boxes, k, axis=0)]))
+            for k in range(len(placements))]
+
+
+def _structure_boxes(plan: FloorPlan) -> np.ndarray:
+    return np.array([np.concatenate([lo, hi]) for lo, hi, _ in wall_boxes(plan)], dtype=float).reshape(-1, 6)
+
+
+def _room_wishlist(room: Room, preset: ScenePreset, rng: np.random.Generator) -> list[tuple[str, int]]:
+    """(category, attempts) for every instance to place in ``room``: required categories first."""
+    area = (room.bounds[2] - room.bounds[0]) * (room.bounds[3] - room.bounds[1])
+    required = REQUIRED_OBJECTS.get(room.type, ())
+    priors = sorted(ROOM_PRIORS[room.type], key=lambda prior: prior[0] not in required)
+    wishes = []
+    for category, mean in priors:
+        count = int(rng.poisson(mean * preset.instance_scale * float(np.clip(area / 16, 0.7, 2.0))))
+        if category in required:
+            wishes.append((category, _REQUIRED_ATTEMPTS))
+            count -= 1
+        wishes += [(category, _ATTEMPTS)] * max(count, 0)
+    return wishes
 
 
 def place_objects(plan: FloorPlan, preset: ScenePreset, rng: np.random.Generator) -> list[Placement]:
     """Place object instances in every room of ``plan`` according to the room-type priors."""
     walls = navgrid.wall_graph(plan.cell_room, navgrid.door_edges(plan.doorways))
+    structure = _structure_boxes(plan)
     door_cells = _door_cells(plan)
     placed: list[Placement] = []
     floor_rects = np.zeros((0, 4))
     wall_rects = np.zeros((0, 4))
+    boxes = np.zeros((0, 6))
     for room in plan.rooms:
-        area = (room.bounds[2] - room.bounds[0]) * (room.bounds[3] - room.bounds[1])
-        for category, mean in ROOM_PRIORS[room.type]:
-            count = rng.poisson(mean * preset.instance_scale * float(np.clip(area / 16, 0.7, 2.0)))
-            for _ in range(count):
-                for _attempt in range(_ATTEMPTS):
-                    p = _candidate(room, category, rng)
-                    if not _fits(p, room, floor_rects, wall_rects, door_cells):
-                        continue
-                    rect = np.array([p.footprint])
-                    everything = np.vstack([floor_rects, wall_rects, rect])
-                    obstacles = floor_rects if p.category in WALL_MOUNTED else np.vstack([floor_rects, rect])
-                    ok = _still_navigable(plan, walls, obstacles, everything)
-                    if ok:
-                        placed.append(p)
-                        if p.category in WALL_MOUNTED:
-                            wall_rects = np.vstack([wall_rects, rect])
-                        else:
-                            floor_rects = np.vstack([floor_rects, rect])
-                        break
+        for category, attempts in _room_wishlist(room, preset, rng):
+            for _attempt in range(attempts):
+                p = _candidate(room, category, rng)
+                if not _fits(p, room, floor_rects, wall_rects, door_cells):
+                    continue
+                rect = np.array([p.footprint])
+                obstacles = floor_rects if p.category in WALL_MOUNTED else np.vstack([floor_rects, rect])
+                nodes = _navigable_cells(plan, walls, obstacles)
+                if nodes is None or not _all_seen(nodes, boxes, structure, p.box):
+                    continue
+                placed.append(p)
+                boxes = np.vstack([boxes, p.box[None]])
+                if p.category in WALL_MOUNTED:
+                    wall_rects = np.vstack([wall_rects, rect])
+                else:
+                    floor_rects = np.vstack([floor_rects, rect])
+                break
     return placed
+
+
+def missing_required(plan: FloorPlan, placements: list[Placement]) -> list[str]:
+    """'category in room-type N' for every object a room's type requires that the placements lack."""
+    held = {(p.room, p.category) for p in placements}
+    return [f"{category} in {room.type} {room.id}" for room in plan.rooms
+            for category in REQUIRED_OBJECTS.get(room.type, ()) if (room.id, category) not in held]
 
 
 def obstacle_rects(placements: list[Placement]) -> np.ndarray:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from savibench.errors import unknown
 
-GENERATOR_VERSION = "g2"
+GENERATOR_VERSION = "g3"
 SPLIT_SIZES: dict[str, int] = {"train": 59, "val": 11, "test": 15}
 SPLIT_SEED_BASE: dict[str, int] = {"train": 0, "val": 100_000, "test": 200_000}  # disjoint seeds
 
@@ -28,13 +28,14 @@ class ScenePreset:
     corridors: int  # number of 2 m hallways carved through the home
     extra_door_probability: float  # chance that two adjacent rooms get a door beyond the spanning tree
     instance_scale: float  # multiplies the room priors' expected instance counts
+    open_plan_share: float = 0.8  # share of homes whose living, dining, kitchen and hallways share wide openings
     image_size: int = 64
 
 
 PRESETS: dict[str, ScenePreset] = {
-    "cpu": ScenePreset("cpu", width=(22, 26), depth=(16, 19), max_room_area=36, min_room_side=3,
+    "cpu": ScenePreset("cpu", width=(22, 26), depth=(16, 19), max_room_area=64, min_room_side=3,
                        corridors=1, extra_door_probability=0.15, instance_scale=0.7),
-    "paper": ScenePreset("paper", width=(40, 46), depth=(28, 34), max_room_area=40, min_room_side=3,
+    "paper": ScenePreset("paper", width=(40, 46), depth=(28, 34), max_room_area=64, min_room_side=3,
                          corridors=2, extra_door_probability=0.15, instance_scale=0.22),
 }  # fmt: skip
 

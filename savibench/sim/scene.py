@@ -22,7 +22,7 @@ from savibench.sim import navgrid
 from savibench.sim.cache import cache_dir, load_entry, save_entry
 from savibench.sim.geometry import architecture_mesh, placed_object_mesh
 from savibench.sim.layout import FloorPlan, generate_floor_plan
-from savibench.sim.placement import obstacle_rects, place_objects
+from savibench.sim.placement import missing_required, obstacle_rects, place_objects, seen_view_points
 from savibench.sim.presets import GENERATOR_VERSION, SPLIT_SIZES, check_split, get_preset, scene_seed
 from savibench.sim.render import make_intersector, ray_backend, render_views
 from savibench.sim.semantics import CATEGORY_INDEX
@@ -154,8 +154,9 @@ def _check_index(split: str, index: int) -> None:
 def generate_layout(preset_name: str, seed: int) -> tuple[FloorPlan, list, np.random.Generator, int]:
     """Floor plan, placements, the rng that continues into meshing, and the attempt number.
 
-    A plan whose doorways leave a part of the home unreachable is regenerated with the next attempt
-    number (never trimmed), so the result depends only on (generator version, preset, seed).
+    A plan whose doorways leave a part of the home unreachable, or whose furniture lacks an object a
+    room's type requires, is regenerated with the next attempt number (never trimmed), so the result
+    depends only on (generator version, preset, seed).
     """
     preset = get_preset(preset_name)
     for attempt in range(_MAX_ATTEMPTS):
@@ -165,7 +166,10 @@ def generate_layout(preset_name: str, seed: int) -> tuple[FloorPlan, list, np.ra
         cells, forward = navgrid.cell_graph(plan.cell_room, walls, np.zeros((0, 4)))
         if navgrid.components(forward).max() != 0:
             continue
-        return plan, place_objects(plan, preset, rng), rng, attempt
+        placements = place_objects(plan, preset, rng)
+        if missing_required(plan, placements):
+            continue
+        return plan, placements, rng, attempt
     raise SavibenchError(f"could not generate a connected home for preset {preset_name!r} seed {seed}.")
 
 
@@ -186,8 +190,10 @@ def scene_from_plan(plan: FloorPlan, placements: list | tuple = (), rng: np.rand
                     image_size: int = 64, name: str = "custom", render: bool = True) -> Scene:
     """Mesh, grid and render a given floor plan and placements (used for generated and hand-built homes).
 
-    With ``render=False`` the views are left empty (shape (N, 4, 0, 0, ...)): enough for navigation
-    statistics and acoustics, much faster.
+    An object's view points are the nodes that see it (:func:`~savibench.sim.placement.seen_view_points`);
+    a hand-placed object that no node sees is left out (the generator never places one). With
+    ``render=False`` the views are left empty (shape (N, 4, 0, 0, ...)): enough for navigation statistics
+    and acoustics, much faster.
     """
     rng = rng or np.random.default_rng(0)
     t0 = time.perf_counter()
@@ -200,8 +206,9 @@ def scene_from_plan(plan: FloorPlan, placements: list | tuple = (), rng: np.rand
     positions = np.column_stack([cells + 0.5, np.zeros(len(cells))])
     distances = navgrid.all_pairs_geodesic(forward)
     objects = []
-    for p in placements:
-        vps = navgrid.view_points(positions, p.footprint)
+    for p, vps in zip(placements, seen_view_points(plan, placements, positions), strict=True):
+        if len(vps) == 0:
+            continue
         x0, y0, x1, y1 = p.footprint
         objects.append(SceneObject(
             id=len(objects), category=p.category, category_index=CATEGORY_INDEX[p.category], room=p.room,

@@ -38,3 +38,13 @@ ROOM_PRIORS: dict[str, tuple[tuple[str, float], ...]] = {
     "hallway": (("picture", 0.8), ("plant", 0.5), ("seating", 0.4), ("cabinet", 0.3)),
     "laundry": (("clothes", 1.5), ("cabinet", 0.8), ("sink", 0.6), ("towel", 0.6)),
 }  # fmt: skip
+
+# What a room of a type always holds (at least one instance each), beyond the priors' chances.
+REQUIRED_OBJECTS: dict[str, tuple[str, ...]] = {
+    "bathroom": ("toilet", "sink"),
+    "kitchen": ("counter", "sink"),
+    "bedroom": ("bed",),
+}
+
+# Room types that an open-plan home joins by wide openings; all others keep 1 m doorways.
+OPEN_PLAN_ROOM_TYPES: frozenset[str] = frozenset({"living_room", "dining_room", "kitchen", "hallway"})

@@ -1,9 +1,10 @@
-"""Scene statistics used to calibrate presets: size, objects, and how often a random walker succeeds.
+"""Scene statistics used to calibrate presets: size, rooms, openings, objects, and random-walk success.
 
 The random walker is the paper's Random baseline with perfect stopping: uniform over MOVE_FORWARD,
 TURN_LEFT and TURN_RIGHT, and it succeeds the first time it stands on a view point of the goal
 instance within 500 steps. Starts are episode-like: geodesic distance to the goal > 4 m and
-geodesic / Euclidean > 1.1 (DESIGN.md §4).
+geodesic / Euclidean > 1.1 (DESIGN.md §4). From the same starts, :func:`openings_on_path` counts the
+doorways and wide openings a shortest path to the goal passes through.
 """
 
 from __future__ import annotations
@@ -11,8 +12,11 @@ from __future__ import annotations
 from collections import Counter
 
 import numpy as np
+from scipy.sparse.csgraph import dijkstra
 
+from savibench.sim import navgrid
 from savibench.sim.scene import Scene
+from savibench.sim.types import WIDE_OPENING
 
 MAX_STEPS = 500
 
@@ -47,20 +51,52 @@ def random_walk_success(scene: Scene, goal_id: int, starts: np.ndarray, rng: np.
     return success
 
 
+def openings_on_path(scene: Scene, goal_id: int, starts: np.ndarray) -> np.ndarray:
+    """Per start node, how many doorways and wide openings a shortest path to the goal's view points crosses.
+
+    The path is the one scipy's Dijkstra search from the view points finds (ties broken by it); every
+    change of room along it passes through exactly one opening.
+    """
+    sources = list(scene.object(goal_id).view_points)
+    _, previous, _ = dijkstra(navgrid.adjacency(scene.forward_table).tocsr(), directed=False, indices=sources,
+                              unweighted=True, min_only=True, return_predecessors=True)
+    node = np.asarray(starts, dtype=np.int64).copy()
+    crossed = np.zeros(len(node), dtype=np.int64)
+    while (walking := previous[node] >= 0).any():
+        step = np.where(walking, previous[node], node)
+        crossed += scene.node_room[step] != scene.node_room[node]
+        node = step
+    return crossed
+
+
 def scene_statistics(scene: Scene, rng: np.random.Generator, goals: int = 20, walkers: int = 20) -> dict:
-    """Nodes, rooms, objects, instances per present category, and random-walk success of one scene."""
+    """Nodes, rooms by type, openings, objects, instances per category, random-walk success of one scene.
+
+    ``openings_on_path`` lists, for every episode-like start drawn, the openings on its shortest path.
+    """
     counts = Counter(o.category for o in scene.objects)
     chosen = rng.choice(len(scene.objects), size=min(goals, len(scene.objects)), replace=False)
-    successes, shared = [], []
+    successes, shared, crossed = [], [], []
     for goal_id in chosen:
         starts = episode_like_starts(scene, int(goal_id), rng, walkers)
         if len(starts):
             successes.append(random_walk_success(scene, int(goal_id), starts, rng).mean())
+            crossed += openings_on_path(scene, int(goal_id), starts).tolist()
         shared.append(counts[scene.objects[goal_id].category] > 1)
+    wide = sum(d.kind == WIDE_OPENING for d in scene.doorways)
+    areas: dict[str, list[int]] = {}
+    for room in scene.rooms:
+        x0, y0, x1, y1 = room.bounds
+        areas.setdefault(room.type, []).append((x1 - x0) * (y1 - y0))
     return {
         "scene_id": scene.scene_id,
         "nodes": scene.num_nodes,
         "rooms": len(scene.rooms),
+        "room_types": {t: len(a) for t, a in sorted(areas.items())},
+        "room_areas": {t: a for t, a in sorted(areas.items())},
+        "doors": len(scene.doorways) - wide,
+        "wide_openings": wide,
+        "openings_on_path": crossed,
         "objects": len(scene.objects),
         "categories": len(counts),
         "instances_per_category": float(np.mean(list(counts.values()))) if counts else 0.0,

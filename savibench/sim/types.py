@@ -17,6 +17,8 @@ WALL_THICKNESS = 0.1  # m, centred on the integer wall line
 EAR_HEIGHT = 1.5  # m above the floor; also the camera height
 DOOR_WIDTH = 1.0  # m, one grid cell
 DOOR_HEIGHT = 2.1  # m
+DOOR = "door"  # a Doorway's kind: a 1 m doorway under a lintel
+WIDE_OPENING = "opening"  # a Doorway's kind: a 2-4 m opening between open-plan rooms, no leaf, no lintel
 
 
 def turn_left(heading: int) -> int:
@@ -60,10 +62,12 @@ class Room:
 
 @dataclass(frozen=True)
 class Doorway:
-    """A 1 m opening in the wall between two rooms.
+    """An opening in the wall between two rooms: a 1 m doorway or a wide opening of whole cell edges.
 
     ``center`` is on the wall line; ``axis`` is 0 when the wall runs along x (a horizontal wall at
     y = center[1]) and 1 when it runs along y. The opening spans ``center ± width/2`` along the wall.
+    ``kind`` is :data:`DOOR` or :data:`WIDE_OPENING`; a wide opening is ``width`` cell edges wide (2-4 m)
+    and reaches the ceiling (``height`` is the room height), so the acoustics treat it as a wider portal.
     """
 
     id: int
@@ -72,6 +76,16 @@ class Doorway:
     axis: int
     width: float = DOOR_WIDTH
     height: float = DOOR_HEIGHT
+    kind: str = DOOR
+
+    @property
+    def edge_centres(self) -> np.ndarray:
+        """(width, 2) centres of the unit cell edges the opening spans, along its wall line."""
+        cx, cy = self.center
+        along = (cx if self.axis == 0 else cy) - self.width / 2 + 0.5 + np.arange(round(self.width))
+        if self.axis == 0:
+            return np.column_stack([along, np.full(len(along), cy)])
+        return np.column_stack([np.full(len(along), cx), along])
 
     @property
     def endpoints(self) -> np.ndarray:
