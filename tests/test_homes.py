@@ -1,0 +1,95 @@
+"""Homes v2 (issue 13): view points that see their object, rooms that hold what such rooms hold, and wide
+openings only inside the open-plan living area.
+
+Each test uses only names the g2 generator had too, so it can be run against it: on g2 the first fails
+(cpu-test-00 has view points behind walls), the second (bathrooms without a sink, bedrooms without a bed)
+and the third (no wide openings at all) as well.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from savibench.sim.render import make_intersector
+from savibench.sim.scene import generate_layout, navigation_scene
+from savibench.sim.types import EAR_HEIGHT
+
+REQUIRED = {"bathroom": {"toilet", "sink"}, "kitchen": {"counter", "sink"}, "bedroom": {"bed"}}
+OPEN_PLAN = {"living_room", "dining_room", "kitchen", "hallway"}
+HOMES = [("cpu", "test", 0), ("cpu", "test", 1), ("cpu", "val", 0), ("paper", "test", 0)]
+
+
+def _object_points(obj) -> np.ndarray:
+    """A 3 x 3 x 2 grid of points inside the object's box (written out here, independent of the generator)."""
+    x0, y0, x1, y1 = obj.footprint
+    top = obj.position[2] + obj.height / 2
+    base = top - obj.height
+    grid = np.meshgrid([0.2, 0.5, 0.8], [0.2, 0.5, 0.8], [0.5, 0.95], indexing="ij")
+    fx, fy, fz = (g.ravel() for g in grid)
+    return np.column_stack([x0 + fx * (x1 - x0), y0 + fy * (y1 - y0), base + fz * (top - base)])
+
+
+def _sees(scene, intersector, node: int, obj) -> bool:
+    """Whether the camera at ``node`` has a clear ray, inside one of its four views, to a point of the object."""
+    eye = scene.node_positions[node] + np.array([0.0, 0.0, EAR_HEIGHT])
+    points = _object_points(obj)
+    offset = points - eye
+    in_view = np.abs(offset[:, 2]) <= np.abs(offset[:, :2]).max(axis=1)
+    distance = np.linalg.norm(offset, axis=1)
+    directions = offset / distance[:, None]
+    hits, rays, _ = intersector.intersects_location(np.tile(eye, (len(points), 1)), directions, multiple_hits=False)
+    first = np.full(len(points), np.inf)
+    inside = np.zeros(len(points), dtype=bool)
+    x0, y0, x1, y1 = obj.footprint
+    top = obj.position[2] + obj.height / 2
+    for hit, ray in zip(hits, rays, strict=True):
+        first[ray] = min(first[ray], np.linalg.norm(hit - eye))
+        inside[ray] = (x0 - 0.01 <= hit[0] <= x1 + 0.01 and y0 - 0.01 <= hit[1] <= y1 + 0.01
+                       and hit[2] <= top + 0.01)
+    clear = inside | (first >= distance - 1e-3)
+    return bool((in_view & clear).any())
+
+
+@pytest.mark.parametrize("home", HOMES[:2], ids=lambda h: "-".join(map(str, h)))
+def test_every_view_point_sees_its_object(home):
+    preset, split, index = home
+    scene = navigation_scene(split, index, preset)
+    intersector = make_intersector(scene.mesh)
+    blind = [(obj.id, obj.category, vp) for obj in scene.objects for vp in obj.view_points
+             if not _sees(scene, intersector, vp, obj)]
+    assert not blind, f"{scene.scene_id}: view points that do not see their object (id, category, node): {blind[:8]}"
+    assert all(obj.view_points for obj in scene.objects)
+
+
+@pytest.mark.parametrize("home", HOMES, ids=lambda h: "-".join(map(str, h)))
+def test_rooms_hold_their_required_objects(home):
+    from savibench.sim.presets import scene_seed
+
+    preset, split, index = home
+    plan, placements, _, _ = generate_layout(preset, scene_seed(split, index))
+    held = {}
+    for p in placements:
+        held.setdefault(p.room, set()).add(p.category)
+    lacking = [(room.id, room.type, sorted(REQUIRED[room.type] - held.get(room.id, set())))
+               for room in plan.rooms if REQUIRED.get(room.type, set()) - held.get(room.id, set())]
+    assert not lacking, f"rooms lacking required objects: {lacking}"
+    assert sum(room.type == "kitchen" for room in plan.rooms) == 1
+
+
+def test_wide_openings_join_only_open_plan_rooms():
+    from savibench.sim.presets import scene_seed
+
+    wide = 0
+    for preset, split, index in HOMES:
+        plan, _, _, _ = generate_layout(preset, scene_seed(split, index))
+        for door in plan.doorways:
+            types = {plan.rooms[r].type for r in door.rooms}
+            if getattr(door, "kind", "door") == "door":
+                assert door.width == 1.0
+                continue
+            wide += 1
+            assert types <= OPEN_PLAN, f"a wide opening joins {sorted(types)}"
+            assert door.width in (2.0, 3.0, 4.0)
+            assert door.height >= plan.height  # no lintel: the opening reaches the ceiling
+    assert wide >= len(HOMES)  # most homes are open-plan, several openings each
