@@ -13,6 +13,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 
 from savibench.sim.scene import Scene  # noqa: E402
 from savibench.sim.semantics import ROOM_TYPES  # noqa: E402
+from savibench.sim.types import WIDE_OPENING  # noqa: E402
 
 _ROOM_CMAP = plt.get_cmap("Pastel1", len(ROOM_TYPES))
 
@@ -28,8 +29,12 @@ def save_figure(fig, out: Path, dpi: float | None = None) -> Path:
     return out
 
 
-def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True) -> None:
-    """Draw rooms (coloured by type), doorways, navigation nodes/edges and objects onto ``ax``."""
+def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True, ids: bool = False) -> None:
+    """Draw rooms (coloured by type), doorways and wide openings, navigation nodes/edges and objects onto ``ax``.
+
+    Doorways are white gaps in the walls; wide openings white gaps with a green dashed line. With ``ids``
+    each object is labelled ``#id category`` (the id ``sounds listen --object`` and episodes use).
+    """
     for room in scene.rooms:
         x0, y0, x1, y1 = room.bounds
         ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=_ROOM_CMAP(ROOM_TYPES.index(room.type)),
@@ -40,6 +45,8 @@ def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True) ->
     for door in scene.doorways:
         (ax_, ay), (bx, by) = door.endpoints
         ax.plot([ax_, bx], [ay, by], color="white", linewidth=2.4, solid_capstyle="butt")
+        if door.kind == WIDE_OPENING:
+            ax.plot([ax_, bx], [ay, by], color="tab:green", linewidth=1.2, linestyle=(0, (2, 1.5)), zorder=2)
     if graph:
         pos = scene.node_positions
         src, heading = np.nonzero(scene.forward_table >= 0)
@@ -53,8 +60,9 @@ def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True) ->
         x0, y0, x1, y1 = obj.footprint
         ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor="#c84", edgecolor="#642",
                                alpha=0.8, zorder=3))
-        if labels:
-            ax.text((x0 + x1) / 2, (y0 + y1) / 2, obj.category.replace("_", " "), fontsize=4.5,
+        if labels or ids:
+            name = obj.category.replace("_", " ")
+            ax.text((x0 + x1) / 2, (y0 + y1) / 2, f"#{obj.id} {name}" if ids else name, fontsize=4.5,
                     ha="center", va="center", zorder=4)
     xmax = max(r.bounds[2] for r in scene.rooms)
     ymax = max(r.bounds[3] for r in scene.rooms)
@@ -65,14 +73,15 @@ def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True) ->
     ax.set_ylabel("y (m)")
 
 
-def save_scene_map(scene: Scene, path: Path) -> Path:
-    """Write a top-down map PNG of ``scene``."""
+def save_scene_map(scene: Scene, path: Path, ids: bool = False) -> Path:
+    """Write a top-down map PNG of ``scene`` (objects labelled with their ids when ``ids``)."""
     xmax = max(r.bounds[2] for r in scene.rooms)
     ymax = max(r.bounds[3] for r in scene.rooms)
     fig, ax = plt.subplots(figsize=(max(6, xmax * 0.45), max(4, ymax * 0.45)), dpi=150)
-    draw_scene_map(scene, ax)
-    ax.set_title(f"{scene.scene_id}: {len(scene.rooms)} rooms, {len(scene.objects)} objects, "
-                 f"{scene.num_nodes} nodes")
+    draw_scene_map(scene, ax, ids=ids)
+    wide = sum(d.kind == WIDE_OPENING for d in scene.doorways)
+    ax.set_title(f"{scene.scene_id}: {len(scene.rooms)} rooms, {len(scene.doorways) - wide} doors, "
+                 f"{wide} wide openings (green dashes), {len(scene.objects)} objects, {scene.num_nodes} nodes")
     return save_figure(fig, path)
 
 

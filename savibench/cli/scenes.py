@@ -104,8 +104,10 @@ def _room_table(rows: list[dict], title: str) -> Table:
 @app.command()
 def show(scene: str = typer.Argument(..., help="Scene id, e.g. cpu-test-00."),
          out: Path = typer.Option(Path("out"), "--out", help="Directory for the PNGs."),
-         node: int = typer.Option(None, "--node", help="Node for the egocentric views (default: a central one).")
-         ) -> None:
+         node: int = typer.Option(None, "--node", help="Node for the egocentric views (default: a central one)."),
+         ids: bool = typer.Option(False, "--ids", help="Label every object on the map with its id."),
+         objects: bool = typer.Option(False, "--objects", help="Also list the objects: id, category, room, "
+                                      "position, view points.")) -> None:
     """Write a top-down map PNG and a strip of the four egocentric RGB and depth views at one node."""
     from savibench.figures import save_scene_map, save_view_strip
 
@@ -115,9 +117,21 @@ def show(scene: str = typer.Argument(..., help="Scene id, e.g. cpu-test-00."),
     if not 0 <= node < s.num_nodes:
         raise SavibenchError(f"node {node} is out of range for {scene}: allowed 0..{s.num_nodes - 1}.")
     out.mkdir(parents=True, exist_ok=True)
-    map_path = save_scene_map(s, out / f"{scene}_map.png")
+    map_path = save_scene_map(s, out / f"{scene}_map.png", ids=ids)
     views_path = save_view_strip(s, node, out / f"{scene}_views_node{node}.png")
+    if objects:
+        console.print(_object_table(s))
     console.print(f"wrote {map_path} and {views_path}")
+
+
+def _object_table(s) -> Table:
+    """The objects of a scene with the ids episodes and ``sounds listen --object`` use."""
+    table = Table("id", "category", "room", "x (m)", "y (m)", "view points", title=f"{s.scene_id}: objects")
+    for obj in s.objects:
+        room = s.rooms[obj.room]
+        table.add_row(str(obj.id), obj.category, f"{room.type.replace('_', ' ')} {room.id}", f"{obj.position[0]:.2f}",
+                      f"{obj.position[1]:.2f}", " ".join(map(str, obj.view_points)))
+    return table
 
 
 @app.command()

@@ -32,10 +32,16 @@ episode ends, ``info["metrics"]`` holds its Success, SPL, SNA, DTG, SWS.
 ## Usage
 >>> import gymnasium, savibench.envs                              # doctest: +SKIP
 >>> env = gymnasium.make("savibench/SemanticAudioNav-v0", task="unheard")  # doctest: +SKIP
+>>> paper = gymnasium.make("savibench/SemanticAudioNav-v0", task="unheard", preset="paper")  # doctest: +SKIP
+
+``preset`` overrides the task file's scene preset (``cpu`` or ``paper``); ``gymnasium.make_vec`` takes the
+same keywords and refuses any other with a one-line error.
 >>> obs, info = env.reset(seed=0, options={"episode_id": "cpu-test-00-00000"})  # doctest: +SKIP
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -45,6 +51,22 @@ from savibench.envs.runtime import TaskRuntime
 from savibench.envs.spaces import ACTION_SPACE, observation_space
 from savibench.errors import SavibenchError
 from savibench.planning import bad_action
+from savibench.sim.presets import get_preset
+from savibench.tasks import load_task
+
+
+def task_runtime(task: str, split: str | None, sound_bank: str | None, episode_count: int | None,
+                 preset: str | None, runtime: TaskRuntime | None) -> TaskRuntime:
+    """The env's runtime: ``runtime`` as given, or one for ``task`` with its scene preset replaced by ``preset``."""
+    if runtime is not None:
+        if preset is not None and preset != runtime.task.preset:
+            raise SavibenchError(f"preset={preset!r} cannot override a given runtime's preset "
+                                 f"{runtime.task.preset!r}; build the runtime with that preset instead.")
+        return runtime
+    loaded = load_task(task)
+    if preset is not None:
+        loaded = replace(loaded, preset=get_preset(preset).name)
+    return TaskRuntime(loaded, split, sound_bank=sound_bank, episode_count=episode_count)
 
 
 def make_batch(runtime: TaskRuntime, num_envs: int, observation_keys: tuple[str, ...] | None = None
@@ -66,8 +88,9 @@ class SemanticAudioNavEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(self, task: str = "unheard", split: str | None = None, sound_bank: str | None = None,
-                 runtime: TaskRuntime | None = None, render_mode: str | None = None, episode_count: int | None = None):
-        self.runtime = runtime or TaskRuntime(task, split, sound_bank=sound_bank, episode_count=episode_count)
+                 runtime: TaskRuntime | None = None, render_mode: str | None = None, episode_count: int | None = None,
+                 preset: str | None = None):
+        self.runtime = task_runtime(task, split, sound_bank, episode_count, preset, runtime)
         self.batch = make_batch(self.runtime, 1)
         self.action_space = ACTION_SPACE
         self.observation_space = observation_space(self.runtime.task.observations,

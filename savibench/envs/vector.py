@@ -1,7 +1,8 @@
 """A batched ``gymnasium.vector.VectorEnv`` stepping N episodes in one process with numpy.
 
 It is the env's ``vector_entry_point``, so ``gymnasium.make_vec("savibench/SemanticAudioNav-v0",
-num_envs=N, vectorization_mode="vector_entry_point", task=...)`` returns it. Autoreset mode is
+num_envs=N, vectorization_mode="vector_entry_point", task=..., preset=...)`` returns it; a keyword it does
+not know is refused with a one-line error. Autoreset mode is
 SAME_STEP: when an episode ends, the returned observation is the next episode's first one and the
 ended episode's last observation and info are in ``infos["final_obs"]`` / ``infos["final_info"]``.
 For several cores wrap the single env in ``gymnasium.vector.AsyncVectorEnv``.
@@ -13,7 +14,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from savibench.envs.audionav import make_batch
+from savibench.envs.audionav import make_batch, task_runtime
 from savibench.envs.runtime import TaskRuntime
 from savibench.envs.spaces import ACTION_SPACE, observation_space
 from savibench.errors import SavibenchError
@@ -49,10 +50,14 @@ class BatchedAudioNavEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 8, task: str = "unheard", split: str | None = None,
                  sound_bank: str | None = None, runtime: TaskRuntime | None = None,
-                 episode_count: int | None = None, observation_keys: tuple[str, ...] | None = None, **_ignored):
+                 episode_count: int | None = None, observation_keys: tuple[str, ...] | None = None,
+                 preset: str | None = None, **unknown):
+        if unknown:
+            accepted = "num_envs, task, split, sound_bank, runtime, episode_count, observation_keys, preset"
+            raise SavibenchError(f"the vector env takes no keyword {sorted(unknown)[0]!r}; it accepts {accepted}.")
         if num_envs < 1:
             raise SavibenchError(f"num_envs must be at least 1, got {num_envs}.")
-        self.runtime = runtime or TaskRuntime(task, split, sound_bank=sound_bank, episode_count=episode_count)
+        self.runtime = task_runtime(task, split, sound_bank, episode_count, preset, runtime)
         self.num_envs = num_envs
         keys = tuple(observation_keys or self.runtime.task.observations)
         self.runtime.task.require_observations(keys, "the vector env's observation_keys")
