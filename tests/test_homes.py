@@ -93,3 +93,26 @@ def test_wide_openings_join_only_open_plan_rooms():
             assert door.width in (2.0, 3.0, 4.0)
             assert door.height >= plan.height  # no lintel: the opening reaches the ceiling
     assert wide >= len(HOMES)  # most homes are open-plan, several openings each
+
+
+def test_a_wide_opening_reaches_the_acoustics_as_a_portal_of_its_width():
+    """A straight line through a 3 m opening, 1 m off its centre, is heard like free field; through a 1 m door
+    within the opening's span (y = 1..2) the line meets the wall and the sound arrives bent and quieter."""
+    from savibench.sim.acoustics import binaural_rir
+    from savibench.sim.layout import floor_plan_from_rooms
+    from savibench.sim.scene import scene_from_plan
+    from tests.test_acoustics import arrival_sample, direct_level_db
+
+    rooms = [("living_room", (0, 0, 6, 5)), ("kitchen", (6, 0, 10, 5))]
+    wide = scene_from_plan(floor_plan_from_rooms(rooms, [], 3.0, openings=[(6.0, 2.0, 3)]), image_size=8, name="wide")
+    door = scene_from_plan(floor_plan_from_rooms(rooms, [(6.0, 1.5)], 3.0), image_size=8, name="door")
+    free = scene_from_plan(floor_plan_from_rooms([("living_room", (0, 0, 10, 5))], [], 3.0), image_size=8, name="free")
+    assert [d.width for d in wide.doorways] == [3.0]
+    source = (9.5, 1.5, EAR_HEIGHT)  # the line from (2.5, 4.5) crosses the wall x = 6 at y = 3.0
+    levels = {}
+    for name, scene in (("wide", wide), ("door", door), ("free", free)):
+        node = scene.node_at(2.5, 4.5)
+        at = arrival_sample(scene, source, node)
+        levels[name] = direct_level_db(binaural_rir(scene, source, node, 0), at)
+    assert abs(levels["wide"] - levels["free"]) <= 3.0
+    assert levels["door"] <= levels["wide"] - 3.0  # measured: 3.5 dB quieter (bent at the door edge)

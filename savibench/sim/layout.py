@@ -275,25 +275,28 @@ def generate_floor_plan(preset: ScenePreset, rng: np.random.Generator) -> FloorP
 
 
 def floor_plan_from_rooms(rooms: list[tuple[str, Rect]], doors: list[tuple[float, float]],
-                          height: float = 2.7, absorption: float = 0.2) -> FloorPlan:
+                          height: float = 2.7, absorption: float = 0.2,
+                          openings: list[tuple[float, float, int]] = ()) -> FloorPlan:
     """A hand-built floor plan: rooms as (type, (x0, y0, x1, y1)) tiling a block, doors by centre.
 
     A door centre lies on a shared wall line at a cell's middle, e.g. (4.0, 1.5) on the wall x = 4.
+    ``openings`` are wide openings as (centre x, centre y, width in cell edges), e.g. (4.0, 2.0, 2) spans
+    y = 1..3 on the wall x = 4; they reach the ceiling.
     """
     built = [Room(id=k, type=t, bounds=tuple(int(v) for v in r), height=height, absorption=absorption)
              for k, (t, r) in enumerate(rooms)]
     width = max(r.bounds[2] for r in built)
     depth = max(r.bounds[3] for r in built)
-    cell_room = np.full((width, depth), -1, dtype=np.int32)
-    for room in built:
-        x0, y0, x1, y1 = room.bounds
-        cell_room[x0:x1, y0:y1] = room.id
+    cell_room = _cells_of([r.bounds for r in built], width, depth)
     doorways = []
-    for cx, cy in doors:
+    for cx, cy, *wide in [(*d, ) for d in doors] + [tuple(o) for o in openings]:
         axis = 1 if float(cx).is_integer() else 0
+        ex, ey = (cx, cy) if not wide else Doorway(0, (0, 0), (cx, cy), axis, float(wide[0])).edge_centres[0]
         if axis == 1:
-            pair = (int(cell_room[int(cx) - 1, int(cy)]), int(cell_room[int(cx), int(cy)]))
+            pair = (int(cell_room[int(ex) - 1, int(ey)]), int(cell_room[int(ex), int(ey)]))
         else:
-            pair = (int(cell_room[int(cx), int(cy) - 1]), int(cell_room[int(cx), int(cy)]))
-        doorways.append(Doorway(id=len(doorways), rooms=tuple(sorted(pair)), center=(float(cx), float(cy)), axis=axis))
+            pair = (int(cell_room[int(ex), int(ey) - 1]), int(cell_room[int(ex), int(ey)]))
+        shape = {"width": float(wide[0]), "height": height, "kind": WIDE_OPENING} if wide else {}
+        doorways.append(Doorway(id=len(doorways), rooms=tuple(sorted(pair)), center=(float(cx), float(cy)), axis=axis,
+                                **shape))
     return FloorPlan(rooms=tuple(built), doorways=tuple(doorways), cell_room=cell_room, height=height)
