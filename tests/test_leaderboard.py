@@ -36,10 +36,11 @@ class ScriptedAgent:
         self.rngs: dict[int, np.random.Generator] = {}
         self.modes: dict[int, int] = {}
         self.steps: dict[int, int] = {}
+        self.arrived: dict[int, bool] = {}
 
     def begin_episode(self, env_index: int, seed: int) -> None:
         self.rngs[env_index] = np.random.default_rng(seed)
-        self.modes[env_index], self.steps[env_index] = seed % 3, 0
+        self.modes[env_index], self.steps[env_index], self.arrived[env_index] = seed % 3, 0, False
 
     def _action(self, slot: int, oracle_action: int) -> int:
         self.steps[slot] += 1
@@ -47,7 +48,10 @@ class ScriptedAgent:
         if self.modes[slot] == 0:
             return oracle_action
         if self.modes[slot] == 1:
-            return 0 if self.steps[slot] >= 60 else oracle_action or random_move
+            # once on a view point it wanders off at random (g3 homes have few view points per object, so
+            # hovering by the oracle's side would end nearly every such episode on one)
+            self.arrived[slot] = self.arrived[slot] or oracle_action == 0
+            return 0 if self.steps[slot] >= 60 else (random_move if self.arrived[slot] else oracle_action)
         return random_move
 
     def act(self, env_indices, observations, privileged):
