@@ -43,7 +43,7 @@ def test_imitation_fits_the_oracle_on_a_fixed_rollout_and_reports_val_figures():
     assert rollout["masks"][0].eq(0).all() and rollout["learn"].all()  # chen STOPs itself: every step is learnt
     optimizer = torch.optim.Adam(run.policy.parameters(), lr=1e-3)
     before = imitation_loss(run.policy, rollout).item()
-    for _ in range(20):
+    for _ in range(40):  # on g3's first train episode 20 steps reach 0.87x, 30 0.78x, 40 0.62x (g2's fit in 20)
         optimizer.zero_grad()
         imitation_loss(run.policy, rollout).backward()
         optimizer.step()
