@@ -277,6 +277,7 @@ def _entry(results: dict, stored: str, status: str, detail: str) -> dict:
         "perfect_stopping": bool(results["perfect_stopping"]), "num_episodes": len(results["episodes"]),
         "dataset": results["dataset"].get("episodes_hash"), "date": results["date"],
         "submitted": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "generator_version": results["simulator"].get("generator_version"),
     }
 
 
@@ -334,6 +335,10 @@ def format_metric(metric: str, summary: dict) -> str:
 
 def _flags(entry: dict) -> str:
     flags = ["perfect stopping"] if entry["perfect_stopping"] else []
+    made_on = entry.get("generator_version")
+    if made_on != GENERATOR_VERSION:  # an entry from older homes is kept, but never passed off as a current one
+        flags.append(f"made on homes {made_on}, not {GENERATOR_VERSION}" if made_on
+                     else "homes' generator not recorded")
     # perfect stopping reads on_view_point for the agent; the flag above already says so
     keys = [k for k in entry["privileged_keys"] if not (entry["perfect_stopping"] and k == "on_view_point")]
     if keys:

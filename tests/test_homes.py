@@ -116,3 +116,21 @@ def test_a_wide_opening_reaches_the_acoustics_as_a_portal_of_its_width():
         levels[name] = direct_level_db(binaural_rir(scene, source, node, 0), at)
     assert abs(levels["wide"] - levels["free"]) <= 3.0
     assert levels["door"] <= levels["wide"] - 3.0  # measured: 3.5 dB quieter (bent at the door edge)
+
+
+def test_leaderboard_flags_entries_made_on_older_homes():
+    """An entry made on the g2 homes stays on the board but says so (it would sit unmarked beside g3 ones)."""
+    import json
+    from pathlib import Path
+
+    from savibench.leaderboard import board_markdown
+    from savibench.sim.presets import GENERATOR_VERSION
+
+    shipped = json.loads((Path(__file__).parents[1] / "leaderboards" / "unheard.json").read_text())
+    old, new = dict(shipped["entries"][0], generator_version="g2"), dict(shipped["entries"][0], agent="later")
+    new["generator_version"] = GENERATOR_VERSION
+    table = board_markdown({"task": "unheard", "entries": [old, new]})
+    rows = {line.split(" | ")[1].split()[0]: line for line in table.splitlines() if line.startswith("| ") and
+            line.split(" | ")[1].split()[0] in (old["agent"], "later")}
+    assert f"made on homes g2, not {GENERATOR_VERSION}" in rows[old["agent"]]
+    assert "made on homes" not in rows["later"]
