@@ -3,7 +3,7 @@
 ## Description
 An agent starts in an unseen home and hears a sound emitted by one object instance (a toilet
 flushing, a fireplace crackling) for ``duration`` seconds. It must walk to that instance and STOP
-within 1 m of it, usually after the sound has ended.
+on one of its view points (a node within 1 m of it from which it is seen), usually after the sound has ended.
 
 ## Action space
 ``Discrete(4)``: 0 STOP, 1 MOVE_FORWARD (1 m), 2 TURN_LEFT (90°), 3 TURN_RIGHT (90°).

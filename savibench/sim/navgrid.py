@@ -14,7 +14,7 @@ from scipy.sparse.csgraph import connected_components, shortest_path
 from savibench.sim.types import Doorway
 
 AGENT_RADIUS = 0.2  # m
-VIEW_RADIUS = 1.0  # m: view points are nodes within this distance of an object's footprint
+VIEW_RADIUS = 1.0  # m: view points are nodes within this distance of an object's footprint that see it
 _STEPS = ((1, 0), (0, 1), (-1, 0), (0, -1))  # cell offsets of headings 0..3
 
 
@@ -110,5 +110,6 @@ def footprint_distance(points: np.ndarray, footprints: np.ndarray) -> np.ndarray
 
 def view_points(node_positions: np.ndarray, footprint: tuple[float, float, float, float],
                 radius: float = VIEW_RADIUS) -> np.ndarray:
-    """Indices of nodes within ``radius`` of a footprint rectangle (x0, y0, x1, y1)."""
+    """Indices of nodes within ``radius`` of a footprint rectangle (x0, y0, x1, y1): the candidates for
+    view points, before :func:`savibench.sim.visibility.visible_nodes` keeps those that see the object."""
     return np.nonzero(footprint_distance(node_positions, footprint)[0] <= radius + 1e-9)[0]

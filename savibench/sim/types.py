@@ -103,7 +103,8 @@ class SceneObject:
 
     ``position`` is the centre of its bounding box (x, y, z), the point a sound is emitted from;
     ``footprint`` is its axis-aligned 2-D extent (xmin, ymin, xmax, ymax); ``view_points`` are the
-    reachable navigation nodes within 1 m of the footprint.
+    reachable navigation nodes within 1 m of the footprint whose camera sees the object
+    (:mod:`savibench.sim.visibility`).
     """
 
     id: int
