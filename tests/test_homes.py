@@ -134,3 +134,22 @@ def test_leaderboard_flags_entries_made_on_older_homes():
             line.split(" | ")[1].split()[0] in (old["agent"], "later")}
     assert f"made on homes g2, not {GENERATOR_VERSION}" in rows[old["agent"]]
     assert "made on homes" not in rows["later"]
+
+
+def test_scenes_show_labels_and_lists_object_ids_and_stats_counts_openings(cpu_test_scene, tmp_path):
+    """Issue 20 item 8 and issue 13's stats: ids can be found from the CLI; openings are counted per split."""
+    from typer.testing import CliRunner
+
+    from savibench.cli.scenes import app
+
+    runner = CliRunner()
+    shown = runner.invoke(app, ["show", "cpu-test-00", "--ids", "--objects", "--out", str(tmp_path)],
+                          env={"COLUMNS": "200"})
+    assert shown.exit_code == 0, shown.output
+    for obj in cpu_test_scene.objects[:5]:
+        assert f"│ {obj.id} " in shown.output and obj.category in shown.output
+    assert (tmp_path / "cpu-test-00_map.png").stat().st_size > 10_000
+    stats = runner.invoke(app, ["stats", "--limit", "1"], env={"COLUMNS": "200"})
+    assert stats.exit_code == 0, stats.output
+    assert "wide" in stats.output and "openings (doors + wide openings) on the shortest path" in stats.output
+    assert "bathroom" in stats.output and "living room" in stats.output
