@@ -14,21 +14,21 @@ from scipy.sparse.csgraph import connected_components, shortest_path
 from savibench.sim.types import Doorway
 
 AGENT_RADIUS = 0.2  # m
-VIEW_RADIUS = 1.0  # m: view points are nodes within this distance of an object's footprint
+VIEW_RADIUS = 1.0  # m: view points are nodes within this distance of an object's footprint that see it
 _STEPS = ((1, 0), (0, 1), (-1, 0), (0, -1))  # cell offsets of headings 0..3
 
 
 def door_edges(doorways: tuple[Doorway, ...] | list[Doorway]) -> set[tuple[int, int, int, int]]:
-    """The cell pairs (i, j, i2, j2) that each doorway opens, in both directions."""
+    """The cell pairs (i, j, i2, j2) that each doorway or wide opening opens, in both directions."""
     opened = set()
     for door in doorways:
-        cx, cy = door.center
-        if door.axis == 1:  # wall along y at x = cx: joins cells (cx-1, j) and (cx, j)
-            a, b = (int(cx) - 1, int(np.floor(cy))), (int(cx), int(np.floor(cy)))
-        else:
-            a, b = (int(np.floor(cx)), int(cy) - 1), (int(np.floor(cx)), int(cy))
-        opened.add((*a, *b))
-        opened.add((*b, *a))
+        for ex, ey in door.edge_centres:
+            if door.axis == 1:  # wall along y at x = ex: joins cells (ex-1, j) and (ex, j)
+                a, b = (round(ex) - 1, int(np.floor(ey))), (round(ex), int(np.floor(ey)))
+            else:
+                a, b = (int(np.floor(ex)), round(ey) - 1), (int(np.floor(ex)), round(ey))
+            opened.add((*a, *b))
+            opened.add((*b, *a))
     return opened
 
 
@@ -110,5 +110,6 @@ def footprint_distance(points: np.ndarray, footprints: np.ndarray) -> np.ndarray
 
 def view_points(node_positions: np.ndarray, footprint: tuple[float, float, float, float],
                 radius: float = VIEW_RADIUS) -> np.ndarray:
-    """Indices of nodes within ``radius`` of a footprint rectangle (x0, y0, x1, y1)."""
+    """Indices of nodes within ``radius`` of a footprint rectangle (x0, y0, x1, y1): the candidates for
+    view points, before :func:`savibench.sim.visibility.visible_nodes` keeps those that see the object."""
     return np.nonzero(footprint_distance(node_positions, footprint)[0] <= radius + 1e-9)[0]
