@@ -77,6 +77,23 @@ def test_rooms_hold_their_required_objects(home):
     assert sum(room.type == "kitchen" for room in plan.rooms) == 1
 
 
+@pytest.mark.parametrize("home", HOMES, ids=lambda h: "-".join(map(str, h)))
+def test_nothing_stands_or_hangs_in_a_doorway(home):
+    """No object's footprint reaches into the cells on either side of a doorway: a picture or towel there hangs
+    across the opening, which the renderer draws and the navigation grid walks through (an agent mapping its
+    depth sees a wall). On g3 before the fix, 50 of the 189 pictures and towels of the cpu test homes did."""
+    from savibench.sim import navgrid
+    from savibench.sim.presets import scene_seed
+
+    preset, split, index = home
+    plan, placements, _, _ = generate_layout(preset, scene_seed(split, index))
+    cells = {(a, b) for a, b, c, d in navgrid.door_edges(plan.doorways)} | {
+        (c, d) for a, b, c, d in navgrid.door_edges(plan.doorways)}
+    blocking = [(p.category, p.footprint) for p in placements for x, y in cells
+                if p.footprint[0] < x + 1 and p.footprint[2] > x and p.footprint[1] < y + 1 and p.footprint[3] > y]
+    assert not blocking, f"objects in doorway cells: {blocking[:5]}"
+
+
 def test_wide_openings_join_only_open_plan_rooms():
     from savibench.sim.presets import scene_seed
 

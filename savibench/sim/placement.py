@@ -88,9 +88,11 @@ def _fits(p: Placement, room: Room, floor_rects: np.ndarray, wall_rects: np.ndar
     inside = rect[0] >= x0 - 1e-6 and rect[1] >= y0 - 1e-6 and rect[2] <= x1 + 1e-6 and rect[3] <= y1 + 1e-6
     if not inside:
         return False
+    if _overlaps(rect, door_cells, gap=0.0):
+        return False  # furniture blocks a doorway; a picture or towel there hangs across its opening
     if p.category in WALL_MOUNTED:
         return not _overlaps(rect, wall_rects)
-    return not _overlaps(rect, floor_rects) and not _overlaps(rect, door_cells, gap=0.0)
+    return not _overlaps(rect, floor_rects)
 
 
 def _navigable_cells(plan: FloorPlan, walls: np.ndarray, obstacles: np.ndarray) -> np.ndarray | None:
