@@ -212,8 +212,10 @@ def test_resubmission_replaces_its_entry_and_stopping_settings_are_separate(tmp_
     assert len(list((root / "results" / "unheard").iterdir())) == 2
     ranked = [line.split(" | ")[1] for line in (root / "unheard.md").read_text().splitlines()
               if re.match(r"\| \d+ \|", line)]
-    means = sorted((e["aggregate"]["success"]["mean"], boards.entry_label(e)) for e in entries)[::-1]
-    assert [r.split()[0] for r in ranked] == [label for _, label in means]
+    success = {boards.entry_label(e): e["aggregate"]["success"]["mean"] for e in entries}
+    ranked_success = [success[r.split()[0]] for r in ranked]
+    assert sorted(r.split()[0] for r in ranked) == sorted(success)  # both entries shown
+    assert ranked_success == sorted(ranked_success, reverse=True)  # ranked by Success (ties in either order)
     assert boards.show("unheard", root).row_count == 2
 
 
@@ -305,8 +307,8 @@ def test_a_shipped_checkpoint_is_matched_by_hash_wherever_the_agent_is_installed
 def test_the_readmes_compare_examples_run_as_written(monkeypatch):
     # Before the fix --task had no default and both examples failed with "Missing option '--task'".
     repo = Path(__file__).resolve().parents[1]
-    examples = [m.group(1).split() for m in re.finditer(r"`savibench (leaderboard compare\s[^`]*)`",
-                                                         (repo / "README.md").read_text())]
+    examples = [m.group(1).split() for m in re.finditer(r"(?:`|^)savibench (leaderboard compare\s[^`\n]*)",
+                                                         (repo / "README.md").read_text(), re.MULTILINE)]
     assert len(examples) >= 2
     monkeypatch.chdir(repo)
     for args in examples:
