@@ -50,3 +50,24 @@ def test_the_descriptor_bench_scores_sounding_and_aggregated_steps_by_distance(c
     constant = bench.run_descriptor_bench(location, category, episodes=2, num_envs=2)
     assert constant["per_step"]["location_error_m"] == pytest.approx(constant["per_step"]["baseline_error_m"])
     assert constant["per_step"]["steps"] == r["per_step"]["steps"]  # the same walk (the oracle is deterministic)
+
+
+def test_gan_walks_to_its_predicted_goal_and_refuses_a_checkpoint_of_another_module(checkpoints):
+    from savibench_agents.gan import GanAgent
+
+    from savibench.envs.runtime import TaskRuntime
+    from savibench.errors import SavibenchError
+    from savibench.evaluate import run_episodes
+
+    location, category = checkpoints
+    agent = GanAgent(checkpoint=location)
+    assert agent.budget["training_objective"] == "location" and agent.budget["training_pairs"] == 64
+    runtime = TaskRuntime("unheard", split="test", episode_count=2)
+    records: list = []
+    run_episodes(agent, runtime, runtime.episodes, 0, False, 2, records.append)
+    assert len(records) == 2 and all(r["actions"][-1] == 0 for r in records if len(r["actions"]) < 500)
+    silent = {"spectrogram": np.zeros((1, 65, 26, 2), dtype=np.float32)}
+    _, sounding = agent._predict([0], silent, [{}])
+    assert not sounding[0]  # an all-zero spectrogram is silence: the estimate is carried, not updated
+    with pytest.raises(SavibenchError, match="trains module 'category'"):
+        GanAgent(checkpoint=category)
