@@ -40,20 +40,26 @@ def test_oracle_is_the_upper_bound(tmp_path):
     assert r["privileged_keys"] == ["oracle_action"]
 
 
-def test_interrupted_evaluation_resumes_to_the_same_results(tmp_path, monkeypatch):
-    config = EvalConfig(task="unheard", agent="random", num_episodes=EPISODES, perfect_stopping=True, num_envs=2)
-    full = evaluate(config, tmp_path / "full.json")
-    monkeypatch.setattr(evaluate_module, "_SAVE_EVERY_SECONDS", 0.0)
+def interrupted_after(count: int, config: EvalConfig, out) -> list[str]:
+    """Evaluate to ``out`` and press Ctrl-C once ``count`` episodes have finished; their ids."""
     seen = []
 
     def interrupt(record):
         seen.append(record["episode_id"])
-        if len(seen) == 5:
+        if len(seen) == count:
             raise KeyboardInterrupt
 
-    out = tmp_path / "partial.json"
     with pytest.raises(KeyboardInterrupt):
         evaluate(config, out, on_progress=interrupt)
+    return seen
+
+
+def test_interrupted_evaluation_resumes_to_the_same_results(tmp_path, monkeypatch):
+    config = EvalConfig(task="unheard", agent="random", num_episodes=EPISODES, perfect_stopping=True, num_envs=2)
+    full = evaluate(config, tmp_path / "full.json")
+    monkeypatch.setattr(evaluate_module, "_SAVE_EVERY_SECONDS", 0.0)
+    out = tmp_path / "partial.json"
+    interrupted_after(5, config, out)
     partial = load_results(out)
     assert not partial["complete"] and 0 < len(partial["episodes"]) < EPISODES
     resumed = evaluate(config, out)
@@ -315,15 +321,7 @@ def test_a_different_evaluation_in_out_names_what_differs_and_overwrite_replaces
 def test_ctrl_c_keeps_every_finished_episode(tmp_path):
     # Before the fix only the last periodic save (every 5 s) reached the disk: here none of the 3.
     config = EvalConfig(task="unheard", agent="random", num_episodes=6, perfect_stopping=True, num_envs=2)
-    seen = []
-
-    def interrupt(record):
-        seen.append(record["episode_id"])
-        if len(seen) == 3:
-            raise KeyboardInterrupt
-
     out = tmp_path / "partial.json"
-    with pytest.raises(KeyboardInterrupt):
-        evaluate(config, out, on_progress=interrupt)
+    seen = interrupted_after(3, config, out)
     partial = load_results(out)
     assert [r["episode_id"] for r in partial["episodes"]] == sorted(seen) and not partial["complete"]

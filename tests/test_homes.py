@@ -115,10 +115,11 @@ def test_wide_openings_join_only_open_plan_rooms():
 def test_a_wide_opening_reaches_the_acoustics_as_a_portal_of_its_width():
     """A straight line through a 3 m opening, 1 m off its centre, is heard like free field; through a 1 m door
     within the opening's span (y = 1..2) the line meets the wall and the sound arrives bent and quieter."""
+    from test_acoustics import arrival_sample, direct_level_db
+
     from savibench.sim.acoustics import binaural_rir
     from savibench.sim.layout import floor_plan_from_rooms
     from savibench.sim.scene import scene_from_plan
-    from tests.test_acoustics import arrival_sample, direct_level_db
 
     rooms = [("living_room", (0, 0, 6, 5)), ("kitchen", (6, 0, 10, 5))]
     wide = scene_from_plan(floor_plan_from_rooms(rooms, [], 3.0, openings=[(6.0, 2.0, 3)]), image_size=8, name="wide")

@@ -6,7 +6,7 @@ query): each step's element [RGB ResNet | depth ResNet | previous-action embeddi
 the memory of the current episode's last s_M elements, poses re-expressed relative to the current one, one
 encoder and one decoder layer, actor and critic heads. Sizes per ``--preset`` are in that module.
 
-Two stages, as the official recipe (SS ``savi_pretraining.yaml`` -> ``savi.yaml``; DESIGN facts §6.3):
+Two stages, as the official recipe (SoundSpaces' ``savi_pretraining.yaml`` -> ``savi.yaml``):
 
     savibench train --agent smt --memory-size 1 --out runs/smt-1 --steps S1
     savibench train --agent smt --out runs/smt-2 --steps S2 --init-from runs/smt-1/best.pt \\

@@ -1,6 +1,6 @@
 """Offline datasets of labelled sounding steps, for the goal descriptor's supervised training.
 
-The rule is the one of SoundSpaces' ``audiogoal_dataset.py`` (DESIGN.md §6.2, "Descriptor training"): in
+The rule is the one of SoundSpaces' ``audiogoal_dataset.py`` (the paper's descriptor training data): in
 each home of a split, a source object (a category drawn uniformly from those the home holds, then one of
 its instances, as episode generation draws goals, so that the category prior matches the episodes'), a
 receiver node drawn uniformly, a heading drawn from the four, and a 1-s window drawn uniformly from that

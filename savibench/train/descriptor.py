@@ -1,5 +1,5 @@
 """The goal descriptor networks f_D of SAVi (and Gan et al.'s location predictor): a spectrogram in, the
-goal's offset or category out (DESIGN.md §6.2 "Goal descriptor network", §6.5).
+goal's offset or category out.
 
 * :class:`LocationPredictor` f_D^L: spectrogram -> (forward, rightward) goal offset in metres in the
   agent's frame (the env's privileged ``goal_vector[:2]``); trained with MSE in metres. For the

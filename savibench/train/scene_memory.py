@@ -1,4 +1,4 @@
-"""The scene-memory transformer SAVi and SMT+Audio share (SS ``ss_baselines/savi``; DESIGN facts §6.1-6.3).
+"""The scene-memory transformer SAVi and SMT+Audio share (the SAVi paper and SoundSpaces' ``ss_baselines/savi``).
 
 Each step is encoded as a memory element ``e_t = [f_I(RGB) | f_I(depth) | previous-action embedding |
 f_B(audio)]`` kept with its raw pose (forward, rightward, heading, step, from the ``pose`` observation). The
