@@ -71,3 +71,18 @@ def test_gan_walks_to_its_predicted_goal_and_refuses_a_checkpoint_of_another_mod
     assert not sounding[0]  # an all-zero spectrogram is silence: the estimate is carried, not updated
     with pytest.raises(SavibenchError, match="trains module 'category'"):
         GanAgent(checkpoint=category)
+
+
+def test_exported_descriptor_weights_are_float16_and_predict_like_the_checkpoint(checkpoints, tmp_path):
+    from savibench.train.supervised import export_module_weights, load_trained_module
+
+    location, _ = checkpoints
+    out = tmp_path / "location-fp16.pt"
+    exported = export_module_weights(location, out)
+    assert exported["exported"] and all(v.dtype == torch.float16 for v in exported["module"].values()
+                                        if v.is_floating_point())
+    assert "optimizer" not in torch.load(out, weights_only=True)
+    spectrogram = torch.rand(4, 65, 26, 2)
+    with torch.no_grad():
+        original, shipped = load_trained_module(location)(spectrogram), load_trained_module(out)(spectrogram)
+    torch.testing.assert_close(shipped, original, atol=0.05, rtol=0.01)

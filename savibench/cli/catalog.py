@@ -128,14 +128,22 @@ def _agent_row(name: str, plugin) -> dict:
 
 @agents_app.command("export")
 def export_agent_weights(
-    checkpoint: Path = typer.Argument(..., help="A checkpoint written by `savibench train` (RUN_DIR/best.pt, or "
-                                      "RUN_DIR or RUN_DIR/checkpoint.pt for the latest)."),
+    checkpoint: Path = typer.Argument(..., help="A checkpoint written by `savibench train` or `savibench data train` "
+                                      "(RUN_DIR/best.pt, or RUN_DIR or RUN_DIR/checkpoint.pt for the latest)."),
     out: Path = typer.Option(..., "--out", help="File to write: the policy in float16 with the run's header."),
 ) -> None:
-    """Export a trained policy for shipping: float16 weights, no optimizer state (evaluates, cannot resume)."""
-    from savibench.train.checkpoint import export_weights
+    """Export a trained policy (or a goal descriptor network of `savibench data train`) for shipping: float16
+    weights, no optimizer state (evaluates, cannot resume)."""
+    from savibench.train import supervised
+    from savibench.train.checkpoint import export_weights, read_checkpoint_file
 
+    _, raw = read_checkpoint_file(checkpoint, "savibench train")
     try:
+        if isinstance(raw, dict) and raw.get("format") == supervised.FORMAT:
+            payload = supervised.export_module_weights(checkpoint, out)
+            console.print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB): the {payload['objective']} predictor "
+                          f"({payload['preset']} width), epoch {payload['epoch']}")
+            return
         payload = export_weights(checkpoint, out)
     except OSError as exc:
         raise SavibenchError(f"cannot write {str(out)!r} ({exc.strerror or exc}); choose a writable --out.") from None

@@ -181,6 +181,20 @@ def load_supervised_checkpoint(path: str | Path, objective: str | None = None) -
     return payload
 
 
+def export_module_weights(checkpoint: str | Path, out: str | Path) -> dict:
+    """Write ``checkpoint``'s module in float16 with its header (objective, preset, config, epoch, best val loss)
+    to ``out``, atomically, without optimiser or generator state (``"exported": True``): it loads with
+    :func:`load_trained_module` but cannot resume. The written payload."""
+    payload = load_supervised_checkpoint(checkpoint)
+    exported = {key: payload[key] for key in ("format", "format_version", "objective", "preset", "config", "epoch",
+                                              "best_val_loss", "best_epoch")}
+    exported["module"] = {name: value.half() if value.is_floating_point() else value
+                          for name, value in payload["module"].items()}
+    exported["exported"] = True
+    save_checkpoint(Path(out), exported)
+    return exported
+
+
 def load_trained_module(path: str | Path) -> nn.Module:
     """The trained module of a supervised checkpoint (e.g. RUN_DIR/best.pt), in eval mode."""
     payload = load_supervised_checkpoint(path)
