@@ -362,7 +362,14 @@ def budget_text(entry: dict) -> str:
     if steps is None:
         return "-"
     text = f"{steps / 1e6:.2f}M steps" if steps >= 1e5 else f"{steps} steps"
+    if budget.get("training_pairs"):  # trained offline (a supervised module), not with env steps
+        pairs = f"{budget['training_pairs'] / 1e3:g}k offline pairs"
+        text = f"{pairs} + {text}" if steps else pairs
     details = [f"{budget['training_preset']} preset"] if budget.get("training_preset") else []
+    if budget.get("training_epochs"):
+        details.append(f"{budget['training_epochs']} epochs")
+    if budget.get("training_stage_steps"):
+        details.append(f"{len(budget['training_stage_steps'])} stages")
     if budget.get("training_task") and budget["training_task"] != entry.get("task"):
         details.insert(0, f"trained on {budget['training_task']}")
     if budget.get("training_wall_seconds"):
