@@ -88,7 +88,8 @@ def export(out: Path = typer.Option(..., "--out", help="The WAV file to write.")
 
 @app.command()
 def listen(scene: str = typer.Argument(..., help="Scene id, e.g. cpu-test-00."),
-           object_id: int = typer.Option(..., "--object", help="Object id (see `savibench scenes show`)."),
+           object_id: int = typer.Option(..., "--object", help="Object id (`savibench scenes show SCENE --objects` "
+                                         "lists them; `--ids` labels them on the map)."),
            node: int = typer.Option(..., "--node", help="Receiver node."),
            heading: int = typer.Option(0, "--heading", help="Receiver heading 0..3 (0 faces +x, 1 +y)."),
            seconds: int = typer.Option(5, "--seconds", help="How many seconds to render."),
