@@ -131,6 +131,16 @@ def get_plugin(name: str) -> AgentPlugin:
     return plugins[name]
 
 
+def check_label_keys(agent) -> tuple[str, ...]:
+    """An agent's (or agent class's) training-only labels; a one-line error for one it also reads when acting."""
+    labels = tuple(getattr(agent, "label_keys", ()))
+    read = sorted(set(labels) & set(agent.privileged_keys))
+    if read:
+        raise SavibenchError(f"agent {agent.name!r} asks for its training label {read[0]!r} when acting (it is in "
+                             "both label_keys and privileged_keys); labels are for training losses only.")
+    return labels
+
+
 def takes_checkpoint(cls: type) -> bool:
     """Whether an agent class reads a checkpoint: it says so, or it ships one or trains."""
     declared = getattr(cls, "takes_checkpoint", None)

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from savibench import __version__
-from savibench.agents import agent_actions, get_plugin, make_agent
+from savibench.agents import agent_actions, check_label_keys, get_plugin, make_agent
 from savibench.envs.audionav import make_batch
 from savibench.envs.runtime import TaskRuntime
 from savibench.episodes import episodes_hash
@@ -133,10 +133,7 @@ def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect
     """Play ``episodes`` with ``agent`` in batches of ``num_envs`` slots; ``on_record`` gets each record.
     The ``ablated`` observations reach the agent as zeros."""
     runtime.task.require_observations(agent.observation_keys, f"agent {agent.name!r}")
-    labels_read = sorted(set(getattr(agent, "label_keys", ())) & set(agent.privileged_keys))
-    if labels_read:
-        raise SavibenchError(f"agent {agent.name!r} asks for its training label {labels_read[0]!r} when acting "
-                             "(it is in both label_keys and privileged_keys); labels are for training only.")
+    check_label_keys(agent)
     unread = sorted(set(ablated) - set(agent.observation_keys))
     if unread:
         raise SavibenchError(f"cannot ablate {unread[0]!r}: agent {agent.name!r} does not read it (it reads "

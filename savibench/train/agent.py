@@ -20,7 +20,14 @@ import torch
 
 from savibench.errors import SavibenchError
 from savibench.train.checkpoint import load_checkpoint
-from savibench.train.policy import NO_PREVIOUS_ACTION, PREVIOUS_ACTION, ActorCritic, join_states, policy_inputs
+from savibench.train.policy import (
+    NO_PREVIOUS_ACTION,
+    PREVIOUS_ACTION,
+    ActorCritic,
+    join_states,
+    policy_inputs,
+    policy_options,
+)
 
 
 def shipped_weights(package: str, filename: str) -> str | None:
@@ -85,9 +92,8 @@ class LearnedAgent(ABC):
                                  "RUN_DIR/best.pt.")
         payload = load_checkpoint(checkpoint, agent=self.name)
         self.observation_keys = tuple(payload.get("observation_keys") or type(self).observation_keys)
-        memory_size = (payload.get("config") or {}).get("memory_size")
         policy = self.build_policy(payload["preset"], self.observation_keys,
-                                   **({} if memory_size is None else {"memory_size": int(memory_size)}))
+                                   **policy_options((payload.get("config") or {}).get("memory_size")))
         try:
             policy.load_state_dict(payload["policy"])
         except (RuntimeError, KeyError) as exc:

@@ -30,6 +30,7 @@ applies it, once per observation (the trainer stores prepared inputs).
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -88,6 +89,12 @@ class RolloutObjective:
             self.optimizer = torch.optim.Adam(self.parameters, lr=self.lr, eps=self.adam_eps)
 
 
+def policy_options(memory_size: int | None) -> dict:
+    """The keyword arguments of an agent's ``build_policy`` beyond preset and keys: only what was asked for, so
+    agents without a memory keep their two-argument ``build_policy``."""
+    return {} if memory_size is None else {"memory_size": int(memory_size)}
+
+
 def policy_inputs(observations: dict[str, np.ndarray], privileged: dict[str, np.ndarray],
                   observation_keys: Sequence[str], privileged_keys: Sequence[str]) -> dict[str, torch.Tensor]:
     """The declared observations and privileged facts of a batch (each (B, ...)) as tensors."""
@@ -124,7 +131,7 @@ def join_states(parts: Sequence[State]) -> State:
     return {key: torch.cat([part[key] for part in parts]) for key in parts[0]}
 
 
-class ActorCritic(nn.Module):
+class ActorCritic(nn.Module, ABC):
     """The policy protocol (see the module docstring): subclasses implement ``initial_state`` and ``forward``.
 
     ``can_stop`` False pins the STOP logit far below the others (not -inf, so entropies stay finite):
@@ -142,13 +149,13 @@ class ActorCritic(nn.Module):
         prepare = getattr(getattr(self, "encoder", None), "prepare", None)
         return observations if prepare is None else prepare(observations)
 
+    @abstractmethod
     def initial_state(self, num_envs: int) -> State:
         """The state of ``num_envs`` fresh episodes, on the policy's device."""
-        raise NotImplementedError
 
+    @abstractmethod
     def forward(self, inputs: dict[str, torch.Tensor], state: State, masks: torch.Tensor) -> PolicyOutput:
         """Prepared inputs (T, N, ...), state, masks (T, N) -> :class:`PolicyOutput`."""
-        raise NotImplementedError
 
     @property
     def device(self) -> torch.device:

@@ -33,7 +33,6 @@ from savibench.train.descriptor import SpectrogramResNet
 from savibench.train.encoders import AudioEncoder, NetworkSizes, VisualEncoder, audio_levels
 from savibench.train.memory import empty_memory, memory_windows
 from savibench.train.policy import (
-    NO_PREVIOUS_ACTION,
     NUM_ACTIONS,
     PREVIOUS_ACTION,
     ActorCritic,
@@ -164,6 +163,3 @@ class SceneMemoryPolicy(ActorCritic):
         decoded = decoded.view(steps, num_envs, -1)
         return PolicyOutput(self.mask_stop(self.actor(decoded)), self.critic(decoded).squeeze(-1), state, {})
 
-
-__all__ = ["MEMORY_SIZES", "NO_PREVIOUS_ACTION", "STAGE_MEMORY", "SceneMemoryPolicy", "memory_sizes",
-           "relative_poses"]

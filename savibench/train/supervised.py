@@ -28,6 +28,7 @@ import functools
 import json
 import math
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -50,23 +51,23 @@ EVAL_BATCH = 1024
 Batch = dict[str, torch.Tensor]
 
 
-class SupervisedObjective:
+class SupervisedObjective(ABC):
     """What a supervised run trains: the module, its loss on a batch, and the dataset it reads."""
 
     name: str = ""
     dataset: str = "audio-pairs"  # the offline dataset it reads (`savibench data audio`)
 
+    @abstractmethod
     def build(self, preset: str) -> nn.Module:
         """A freshly initialised module with training preset ``preset``'s widths."""
-        raise NotImplementedError
 
+    @abstractmethod
     def loss(self, module: nn.Module, batch: Batch) -> dict[str, torch.Tensor]:
         """Named scalar tensors on ``batch``; ``"loss"`` is the total that is minimised."""
-        raise NotImplementedError
 
+    @abstractmethod
     def baseline(self, train: AudioPairs, val: AudioPairs) -> dict[str, float]:
         """What a predictor that ignores the input scores on ``val``, knowing ``train``'s labels."""
-        raise NotImplementedError
 
 
 @dataclass(frozen=True)

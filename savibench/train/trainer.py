@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from savibench.agents import get_plugin
+from savibench.agents import check_label_keys, get_plugin
 from savibench.envs.pipeline import EnvGroups
 from savibench.envs.runtime import TaskRuntime
 from savibench.errors import SavibenchError, unknown
@@ -41,6 +41,7 @@ from savibench.tasks import Task, load_task
 from savibench.train import checkpoint as checkpoints
 from savibench.train.collector import ENV_GROUPS, EPISODE_METRICS, EnvSpec, RolloutCollector
 from savibench.train.distributed import Workers
+from savibench.train.policy import policy_options
 from savibench.train.ppo import LOSS_NAMES, PPO, PPOConfig
 from savibench.train.rollout import RolloutStorage
 from savibench.train.run_dir import RunDirectory
@@ -138,25 +139,9 @@ def trainable_agent(name: str, task: Task) -> tuple[type, tuple[str, ...]]:
         raise SavibenchError(f"agent {name!r} does not train (its class has trains = False); "
                              "choose a learning agent, e.g. chen or objectgoal.")
     task.require_observations(agent_class.observation_keys, f"agent {name!r}")
-    check_labels(agent_class, name)
+    check_label_keys(agent_class)
     keys_for = getattr(agent_class, "observation_keys_for", None)
     return agent_class, tuple(keys_for(task.observations) if keys_for else agent_class.observation_keys)
-
-
-def policy_options(memory_size: int | None) -> dict:
-    """The keyword arguments of ``build_policy`` beyond preset and keys (only what was asked for, so agents
-    without a memory keep their two-argument ``build_policy``)."""
-    return {} if memory_size is None else {"memory_size": int(memory_size)}
-
-
-def check_labels(agent_class: type, name: str) -> tuple[str, ...]:
-    """The agent's training-only labels; a one-line error for one it also reads at act time."""
-    labels = tuple(getattr(agent_class, "label_keys", ()))
-    read = sorted(set(labels) & set(agent_class.privileged_keys))
-    if read:
-        raise SavibenchError(f"agent {name!r} lists {read[0]!r} both as a training label (label_keys) and as an "
-                             "input it reads when acting (privileged_keys); labels are for training losses only.")
-    return labels
 
 
 def _derived_seed(*parts: int) -> int:
@@ -185,7 +170,7 @@ class Trainer:
         self.run_dir = RunDirectory(run_dir)
         task = load_task(config.task)
         self.agent_class, self.observation_keys = trainable_agent(config.agent, task)
-        self.label_keys = tuple(getattr(self.agent_class, "label_keys", ()))
+        self.label_keys = check_label_keys(self.agent_class)
         self.task_name = task.name
         wanted = {"agent": config.agent, "task": self.task_name, "preset": config.preset}
         saved_config, saved = self.workers.from_main(
