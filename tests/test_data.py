@@ -112,6 +112,34 @@ def test_the_spectrogram_and_labels_are_what_the_env_observes_at_that_pose(small
     assert data.category[:6].tolist() == list(facts["category"])
 
 
+def test_distractor_pairs_keep_the_targets_draws_and_sound_as_the_distractor_task_env_does(small_shards):
+    spec = dataclasses.replace(small_shards, pairs=16, task="distractor", distractor=True)
+    build_audio_pairs(spec)
+    plain_spec = dataclasses.replace(small_shards, pairs=16)
+    build_audio_pairs(plain_spec)
+    mixed, plain = shard_arrays(spec)[0], shard_arrays(plain_spec)[0]
+    for key in ("node", "heading", "object_id", "window", "category", "goal_offset"):  # the target's draws
+        assert mixed[key].tobytes() == plain[key].tobytes(), key
+    assert not np.array_equal(mixed["spectrogram"], plain["spectrogram"])  # (it fails if the distractor is silent)
+    scene = load_scene("train", 0, "cpu")
+    names = TaskRuntime("distractor", split="train").distractor_types()
+    episodes = []
+    for k in range(4):  # the distractor task's env at the pair's pose, with the pair's distractor where it was put
+        obj = scene.object(int(mixed["object_id"][k]))
+        episodes.append(Episode(
+            episode_id=f"pair-{k}", scene_id=scene.scene_id, start_node=int(mixed["node"][k]),
+            start_heading=int(mixed["heading"][k]), object_id=obj.id, object_category=obj.category,
+            goal_position=tuple(obj.position), view_points=obj.view_points, goal_room=obj.room, sound_id=obj.category,
+            offset=int(mixed["window"][k]), duration=15, geodesic_distance=0.0, num_action=0,
+            distractor_sound_id=names[int(mixed["distractor_index"][k])],
+            distractor_position_index=int(mixed["distractor_node"][k])))
+        assert scene.distances[episodes[-1].distractor_position_index, list(obj.view_points)].min() >= 3.0
+    env = BatchedAudioNavEnv(len(episodes), runtime=TaskRuntime("distractor", split="train", episodes=episodes),
+                             observation_keys=("spectrogram",))
+    observations, _ = env.reset(seed=0, options={"episode_ids": [e.episode_id for e in episodes]})
+    np.testing.assert_array_equal(mixed["spectrogram"][:4], observations["spectrogram"].astype(np.float16))
+
+
 def test_pairs_are_spread_over_homes_and_cut_into_shards():
     size = audio_pairs.SHARD_PAIRS  # (16 while this module's fixture holds it lowered)
     plans = shard_plans(AudioPairsSpec(split="val", pairs=2 * size * 11 + 11))  # 2 full shards + 1 pair per home
@@ -138,6 +166,7 @@ def test_bad_input_is_one_line_and_exit_2_with_nothing_written(arguments, messag
     ({"split": "val", "pairs": 10, "homes": 12}, "--homes 12 is out of range"),
     ({"split": "val", "pairs": 10, "preset": "huge"}, "unknown preset 'huge'"),
     ({"split": "test", "pairs": 10, "task": "unhread"}, "unknown task 'unhread'"),
+    ({"split": "train", "pairs": 10, "distractor": True}, "task 'unheard' has no distractor sounds"),
 ])
 def test_a_bad_dataset_spec_is_refused_before_anything_is_drawn(fields, message):
     with pytest.raises(SavibenchError, match=message):

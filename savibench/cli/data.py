@@ -14,8 +14,9 @@ app = typer.Typer(help="Offline datasets of labelled sounding steps, and supervi
                   "descriptor on them.", no_args_is_help=True)
 console = Console()
 
-TASK = typer.Option("unheard", "--task", help="Task whose clips the test split hears (heard: train third, "
-                    "unheard: test third); train and val homes always hear their own split's third.")
+TASK = typer.Option(None, "--task", help="Task whose clips the test split hears (heard: train third, "
+                    "unheard: test third) and whose distractor sounds it hears; train and val homes always hear "
+                    "their own split's third and distractors. Default: unheard, or distractor with distractors.")
 PLAIN_EVERY_SECONDS = 10.0
 HOMES = typer.Option(None, "--homes", help="Use only the first N homes of the split (quick runs).")
 
@@ -61,18 +62,27 @@ def audio(
     task: str = TASK,
     preset: str = typer.Option("cpu", "--preset", help="Scene preset of the homes: cpu or paper."),
     homes: int = HOMES,
+    distractor: bool = typer.Option(False, "--distractor", help="Every pair also hears a distractor sound elsewhere "
+                                    "in the home, as in the distractor task (data for location-with-category)."),
 ) -> None:
     """Build a dataset of labelled sounding steps in the cache (resumable: finished shards are kept)."""
     from savibench.data.audio_pairs import AudioPairsSpec, build_audio_pairs
 
-    spec = AudioPairsSpec(split=split, pairs=pairs, seed=seed, task=task, preset=preset, homes=homes)
+    spec = AudioPairsSpec(split=split, pairs=pairs, seed=seed, task=_task(task, distractor), preset=preset,
+                          homes=homes, distractor=distractor)
     started = time.perf_counter()
     with _progress(f"{split} audio pairs") as report:
         folder = build_audio_pairs(spec, on_shard=_shard_reporter(report))
     seconds = time.perf_counter() - started
     homes_text = f"{spec.home_count} home{'s' * (spec.home_count > 1)}"
-    console.print(f"wrote {pairs:,} {split} pairs ({homes_text}, clips of the {spec.sound_split} third) to {folder} "
-                  f"in {seconds:.0f} s", highlight=False)
+    heard = f", {spec.distractor_split} distractors" if distractor else ""
+    console.print(f"wrote {pairs:,} {split} pairs ({homes_text}, clips of the {spec.sound_split} third{heard}) to "
+                  f"{folder} in {seconds:.0f} s", highlight=False)
+
+
+def _task(task: str | None, distractor: bool) -> str:
+    """The --task given, else the task whose data these are: distractor with distractors, else unheard."""
+    return task or ("distractor" if distractor else "unheard")
 
 
 @app.command()
@@ -114,10 +124,12 @@ def train(
     config = SupervisedConfig(epochs=epochs, batch_size=batch_size, lr=lr, seed=seed, preset=preset)
     config.check()
     descriptor_widths(preset)
+    task = _task(task, objective.distractor_data)
     scene_preset = load_task(task).preset
     datasets = {}
     for split, count in (("train", pairs), ("val", val_pairs)):
-        spec = AudioPairsSpec(split=split, pairs=count, seed=data_seed, task=task, preset=scene_preset, homes=homes)
+        spec = AudioPairsSpec(split=split, pairs=count, seed=data_seed, task=task, preset=scene_preset, homes=homes,
+                              distractor=objective.distractor_data)
         with _progress(f"{split} audio pairs") as report:
             build_audio_pairs(spec, on_shard=_shard_reporter(report))
         datasets[split] = load_audio_pairs(spec)

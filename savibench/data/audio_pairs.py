@@ -15,6 +15,14 @@ Labels per pair: ``category`` (index into :data:`~savibench.sim.semantics.CATEGO
 (to the nearest view point) in metres: the env's privileged ``goal_vector`` and ``geodesic_distance``.
 The pose is kept too (``scene_id``, ``node``, ``heading``, ``object_id``, ``window``).
 
+*With a distractor* (``distractor=True``, the distractor task's data, for the location predictor that also
+reads the target's one-hot category): every pair also hears one distractor sound of the split's distractor
+set (:func:`savibench.envs.runtime.heard_distractor_split`), drawn uniformly, at a node drawn uniformly
+among those at least ``MIN_DISTRACTOR_DISTANCE`` from the target's view points, as the distractor task's
+episodes place it, playing the window the env plays with the target's (the same index, modulo its length); the labels stay the target's. These draws come after
+the target's, so a plain dataset's pairs are unchanged by the option; ``distractor_node`` and
+``distractor_index`` (into the sorted distractor set) are kept.
+
 Storage: ``cache_dir()/datasets/audio/{key}/shard-00000.npz ...`` and ``manifest.json``, where ``key``
 hashes everything the data depend on (this rule's version, the scene generator's and the acoustics'
 versions, the sound bank's hash, preset, split, heard clips, seed, pairs, homes). Pairs are spread
@@ -42,9 +50,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from savibench.envs.core import _heading_frame
-from savibench.envs.runtime import heard_split
-from savibench.episodes import split_counts
+from savibench.envs.core import DISTRACTOR_HEIGHT, _heading_frame
+from savibench.envs.runtime import heard_distractor_split, heard_split
+from savibench.episodes import MIN_DISTRACTOR_DISTANCE, split_counts
 from savibench.errors import SavibenchError
 from savibench.sim.acoustics import ACOUSTICS_VERSION, SceneAcoustics
 from savibench.sim.audio import AudioRenderer, SoundSource
@@ -68,7 +76,8 @@ class AudioPairsSpec:
     """Which dataset: ``pairs`` labelled sounding steps on ``split``'s homes of scene preset ``preset``.
 
     ``task`` only matters on the test split, whose heard clips it names (heard: train third, unheard:
-    test third); ``homes`` keeps the first homes of the split only (quick runs and tests).
+    test third), and for ``distractor``, whose sounds it names there; ``homes`` keeps the first homes of the
+    split only (quick runs and tests). ``distractor`` adds a distractor sound to every pair.
     """
 
     split: str
@@ -77,6 +86,7 @@ class AudioPairsSpec:
     task: str = "unheard"
     preset: str = "cpu"
     homes: int | None = None
+    distractor: bool = False
 
     def __post_init__(self) -> None:
         check_split(self.split)
@@ -87,6 +97,9 @@ class AudioPairsSpec:
         if self.homes is not None and not 1 <= self.homes <= SPLIT_SIZES[self.split]:
             raise SavibenchError(f"--homes {self.homes} is out of range: split {self.split!r} has "
                                  f"{SPLIT_SIZES[self.split]} homes; pass 1..{SPLIT_SIZES[self.split]} or leave it out.")
+        if self.distractor and self.distractor_split is None:
+            raise SavibenchError(f"task {self.task!r} has no distractor sounds to mix into the pairs; pass a task "
+                                 "with distractors (--task distractor) or leave --distractor out.")
 
     @property
     def home_count(self) -> int:
@@ -97,6 +110,11 @@ class AudioPairsSpec:
     def sound_split(self) -> str:
         """The third of each category clip these homes hear."""
         return heard_split(load_task(self.task), self.split)
+
+    @property
+    def distractor_split(self) -> str | None:
+        """The distractor set these homes hear (None when the task has none)."""
+        return heard_distractor_split(load_task(self.task), self.split)
 
 
 @dataclass(frozen=True)
@@ -121,10 +139,13 @@ def shard_plans(spec: AudioPairsSpec) -> list[ShardPlan]:
 
 def dataset_key(spec: AudioPairsSpec, bank: SoundBank) -> dict:
     """Everything a dataset's arrays depend on."""
-    return {"dataset_version": DATASET_VERSION, "generator_version": GENERATOR_VERSION,
-            "acoustics_version": ACOUSTICS_VERSION, "sound_bank": bank.content_hash, "preset": spec.preset,
-            "split": spec.split, "sound_split": spec.sound_split, "seed": spec.seed, "pairs": spec.pairs,
-            "homes": spec.home_count, "shard_pairs": SHARD_PAIRS}
+    key = {"dataset_version": DATASET_VERSION, "generator_version": GENERATOR_VERSION,
+           "acoustics_version": ACOUSTICS_VERSION, "sound_bank": bank.content_hash, "preset": spec.preset,
+           "split": spec.split, "sound_split": spec.sound_split, "seed": spec.seed, "pairs": spec.pairs,
+           "homes": spec.home_count, "shard_pairs": SHARD_PAIRS}
+    if spec.distractor:  # only then, so that the plain datasets keep their keys
+        key["distractor_split"] = spec.distractor_split
+    return key
 
 
 def dataset_dir(spec: AudioPairsSpec, bank: SoundBank | None = None) -> Path:
@@ -163,9 +184,17 @@ class _PairRenderer:
             self.audio.add_clip(clip_id, self.bank.clip(category, self.sound_split))
         return clip_id
 
-    def render(self, sources: list[SoundSource]) -> np.ndarray:
-        """float16 spectrograms (n, 65, 26, 2) of one source each, :data:`RENDER_BATCH` at a time."""
-        parts = [self.audio.render([[source] for source in sources[first:first + RENDER_BATCH]])
+    def distractor_clip_id(self, name: str) -> str:
+        """The registered clip of distractor sound ``name`` (the env's clip id)."""
+        clip_id = f"distractor/{name}"
+        if not self.audio.has_clip(clip_id):
+            self.audio.add_clip(clip_id, self.bank.distractor(name))
+        return clip_id
+
+    def render(self, sources: list[list[SoundSource]]) -> np.ndarray:
+        """float16 spectrograms (n, 65, 26, 2), each of its pair's sources heard together, :data:`RENDER_BATCH`
+        pairs at a time."""
+        parts = [self.audio.render(sources[first:first + RENDER_BATCH])
                  for first in range(0, len(sources), RENDER_BATCH)]
         return np.concatenate(parts).astype(np.float16)
 
@@ -191,7 +220,8 @@ def draw_shard(spec: AudioPairsSpec, plan: ShardPlan, renderer: _PairRenderer) -
         clip_id = renderer.clip_id(obj.category)
         window = int(u * renderer.audio.n_windows(clip_id))
         windows.append(window)
-        sources.append(SoundSource(clip_id, window, (scene.scene_id, tuple(obj.position), int(node), int(heading))))
+        sources.append([SoundSource(clip_id, window, (scene.scene_id, tuple(obj.position), int(node), int(heading)))])
+    extra = _add_distractors(spec, scene, rng, renderer, objects, nodes, headings, sources) if spec.distractor else {}
     delta = np.array([obj.position for obj in objects], dtype=np.float64) - scene.node_positions[nodes]
     forward, rightward = _heading_frame(delta, headings)
     geodesic = [scene.distances[node, list(obj.view_points)].min() for obj, node in zip(objects, nodes, strict=True)]
@@ -205,7 +235,31 @@ def draw_shard(spec: AudioPairsSpec, plan: ShardPlan, renderer: _PairRenderer) -
         "node": nodes.astype(np.int32), "heading": headings.astype(np.int8),
         "object_id": np.array([obj.id for obj in objects], dtype=np.int32),
         "window": np.array(windows, dtype=np.int32),
+        **extra,
     }
+
+
+def _add_distractors(spec: AudioPairsSpec, scene: Scene, rng: np.random.Generator, renderer: _PairRenderer,
+                     objects: list, nodes: np.ndarray, headings: np.ndarray,
+                     sources: list[list[SoundSource]]) -> dict[str, np.ndarray]:
+    """Append one distractor source to every pair's sources (drawn after the target's draws); their arrays."""
+    names = renderer.bank.distractor_names(spec.distractor_split)
+    picked = rng.integers(len(names), size=len(objects))
+    place = rng.random(len(objects))
+    placed = []
+    for pair, (obj, node, heading) in enumerate(zip(objects, nodes, headings, strict=True)):
+        far = np.nonzero(scene.distances[:, list(obj.view_points)].min(axis=1) >= MIN_DISTRACTOR_DISTANCE)[0]
+        if len(far) == 0:
+            raise SavibenchError(f"home {scene.scene_id} has no node {MIN_DISTRACTOR_DISTANCE} m from object "
+                                 f"{obj.id}'s view points for a distractor; use a larger preset.")
+        where = int(far[int(place[pair] * len(far))])
+        clip_id = renderer.distractor_clip_id(names[picked[pair]])
+        x, y, _ = scene.node_positions[where]
+        window = sources[pair][0].window_index % renderer.audio.n_windows(clip_id)  # as the env ties the two
+        sources[pair].append(SoundSource(clip_id, window, (scene.scene_id, (float(x), float(y), DISTRACTOR_HEIGHT),
+                                                           int(node), int(heading))))
+        placed.append(where)
+    return {"distractor_node": np.array(placed, dtype=np.int32), "distractor_index": picked.astype(np.int16)}
 
 
 def build_audio_pairs(spec: AudioPairsSpec, on_shard: ShardProgress | None = None) -> Path:
@@ -266,9 +320,10 @@ def load_audio_pairs(spec: AudioPairsSpec, build: bool = False) -> AudioPairs:
     """The dataset of ``spec`` from the cache, built first when ``build`` (else a one-line error if missing)."""
     folder = build_audio_pairs(spec) if build else dataset_dir(spec)
     if not (folder / MANIFEST).is_file():
+        with_distractor = f" --task {spec.task} --distractor" if spec.distractor else ""
         raise SavibenchError(f"no finished {spec.split} audio dataset of {spec.pairs} pairs (seed {spec.seed}, preset "
                              f"{spec.preset}) in {folder}; build it with `savibench data audio --split {spec.split} "
-                             f"--pairs {spec.pairs} --seed {spec.seed}`.")
+                             f"--pairs {spec.pairs} --seed {spec.seed}{with_distractor}`.")
     shards = list(_shards(spec, folder))
 
     def joined(key: str) -> np.ndarray:

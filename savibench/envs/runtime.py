@@ -43,6 +43,14 @@ def heard_split(task: Task, split: str) -> str:
     return task.sound_split if split == task.scene_split else split
 
 
+def heard_distractor_split(task: Task, split: str) -> str | None:
+    """The distractor sounds scene split ``split`` of ``task`` hears (None when the task has none): the
+    rule of :func:`heard_split`, with the task's ``distractors`` set on its own split."""
+    if not task.has_distractor:
+        return None
+    return task.distractors if split == task.scene_split else split
+
+
 class TaskRuntime:
     """Episodes, scenes, clips and RIRs of one task on one split."""
 
@@ -56,9 +64,7 @@ class TaskRuntime:
         self.task = task if isinstance(task, Task) else load_task(task)
         self.split = check_split(split) if split else self.task.scene_split
         self.sound_split = heard_split(self.task, self.split)
-        self.distractor_split = None
-        if self.task.has_distractor:
-            self.distractor_split = self.task.distractors if self.split == self.task.scene_split else self.split
+        self.distractor_split = heard_distractor_split(self.task, self.split)
         if self.task.attacker != "none" and not self.task.has_distractor:
             raise SavibenchError(f"task {self.task.name!r} has attacker {self.task.attacker!r} but no distractor "
                                  "sounds for it to play; set 'distractors' in its task file.")

@@ -57,6 +57,11 @@ class SupervisedObjective(ABC):
     name: str = ""
     dataset: str = "audio-pairs"  # the offline dataset it reads (`savibench data audio`)
 
+    @property
+    def distractor_data(self) -> bool:
+        """Whether it reads pairs that also hear a distractor (`savibench data audio --distractor`)."""
+        return False
+
     @abstractmethod
     def build(self, preset: str) -> nn.Module:
         """A freshly initialised module with training preset ``preset``'s widths."""
@@ -79,6 +84,11 @@ class LocationObjective(SupervisedObjective):
     @property
     def name(self) -> str:
         return "location-with-category" if self.category_input else "location"
+
+    @property
+    def distractor_data(self) -> bool:
+        """The category-reading variant is the distractor task's: its pairs hear a distractor too."""
+        return self.category_input
 
     def build(self, preset: str) -> nn.Module:
         return LocationPredictor(preset, category_input=self.category_input)
