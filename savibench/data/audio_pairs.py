@@ -19,9 +19,10 @@ The pose is kept too (``scene_id``, ``node``, ``heading``, ``object_id``, ``wind
 reads the target's one-hot category): every pair also hears one distractor sound of the split's distractor
 set (:func:`savibench.envs.runtime.heard_distractor_split`), drawn uniformly, at a node drawn uniformly
 among those at least ``MIN_DISTRACTOR_DISTANCE`` from the target's view points, as the distractor task's
-episodes place it, playing the window the env plays with the target's (the same index, modulo its length); the labels stay the target's. These draws come after
-the target's, so a plain dataset's pairs are unchanged by the option; ``distractor_node`` and
-``distractor_index`` (into the sorted distractor set) are kept.
+episodes place it, playing the window the env plays with the target's (the same index, modulo its
+length); the labels stay the target's. These draws come after the target's, so a plain dataset's pairs
+are unchanged by the option; ``distractor_node`` and ``distractor_index`` (into the sorted distractor
+set) are kept.
 
 Storage: ``cache_dir()/datasets/audio/{key}/shard-00000.npz ...`` and ``manifest.json``, where ``key``
 hashes everything the data depend on (this rule's version, the scene generator's and the acoustics'
