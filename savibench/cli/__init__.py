@@ -11,6 +11,7 @@ from rich.console import Console
 from savibench import __version__
 from savibench.cli import bench, catalog, data, leaderboard, plot, scenes, sounds
 from savibench.cli.evaluate import eval_command
+from savibench.cli.reproduce import reproduce_command
 from savibench.cli.train import train_command
 from savibench.errors import SavibenchError
 
@@ -32,6 +33,7 @@ app.command("train")(train_command)
 app.add_typer(leaderboard.app, name="leaderboard")
 app.add_typer(plot.app, name="plot")
 app.add_typer(bench.app, name="bench")
+app.command("reproduce")(reproduce_command)
 
 err = Console(stderr=True)
 

@@ -1,0 +1,41 @@
+"""``savibench reproduce``: train, evaluate and submit every entry of the reproduction plan, resumably."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+
+from savibench.reproduce import PLAN_PATH
+
+console = Console()
+
+
+def reproduce_command(
+    plan: Path = typer.Option(PLAN_PATH, "--plan", help="Plan file: the preset, the one env-step budget of every "
+                              "learning agent, and one [[entry]] per agent (see leaderboards/plan.toml)."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="Print the commands (and which are done) instead of "
+                                 "running them."),
+    agent: list[str] = typer.Option([], "--agent", help="Only this agent's entries (repeatable)."),
+    task: list[str] = typer.Option([], "--task", help="Only evaluations on this task (repeatable)."),
+) -> None:
+    """Reproduce the leaderboards: every plan entry trained on one budget, evaluated and submitted. Stop it at
+    any time; run it again and finished steps are skipped."""
+    from savibench.reproduce import is_done, load_plan, plan_steps, run_plan
+
+    loaded = load_plan(plan)
+    steps = plan_steps(loaded, tuple(agent), tuple(task))
+    if not steps:
+        console.print(f"nothing in {plan} matches --agent {agent or 'any'} --task {task or 'any'}.")
+        return
+    console.print(f"{plan}: {len(steps)} steps, {loaded.preset} preset, {loaded.budget:,} env steps per learning "
+                  "agent", highlight=False)
+    if dry_run:
+        for step in steps:
+            mark = "# done: " if is_done(loaded, step) else ""
+            console.print(escape(f"{mark}{step.shell}"), highlight=False, soft_wrap=True)
+        return
+    ran = run_plan(loaded, steps, say=lambda line: console.print(escape(line), highlight=False, soft_wrap=True))
+    console.print(f"ran {ran} of {len(steps)} steps; the others were done already.")

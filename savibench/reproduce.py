@@ -1,0 +1,280 @@
+"""The reproduction plan: every leaderboard entry, how it is trained, evaluated and submitted, in one file.
+
+``leaderboards/plan.toml`` lists the entries; ``savibench reproduce`` runs them in order and can be stopped and
+started again at any point (``--dry-run`` prints the commands instead, so the plan doubles as a script)::
+
+    preset = "cpu"
+    budget = 2000000          # env steps of every learning agent (a two-stage agent's stages together)
+
+    [[entry]]
+    agent = "random"
+    tasks = ["heard", "unheard", "distractor"]
+    perfect_stopping = true
+
+    [[entry]]
+    agent = "chen"
+    train_task = "unheard"    # trained on this task's train split; evaluated on each of `tasks`
+    tasks = ["heard", "unheard"]
+    seeds = [0, 1, 2]
+
+    [[entry]]
+    agent = "gan"             # trained offline: its own command, and the checkpoint it leaves
+    train = ["savibench", "data", "train", "--module", "location", "--epochs", "4", "--out", "{run}"]
+    checkpoint = "{run}/best.pt"
+    tasks = ["heard", "unheard"]
+
+Each entry and seed becomes three kinds of step, each one a plain ``savibench`` command:
+
+* **train** (agents that learn): ``savibench train --agent A --task T --preset P --steps BUDGET --seed S --out RUN``
+  into ``RUN = leaderboards/runs/{agent}-{train_task}-{preset}-{simulator}-s{seed}`` (``{simulator}`` is
+  :func:`simulator_tag`, e.g. ``g3a1``: a new generator or acoustics version starts new runs), with
+  ``--resume`` once ``RUN`` holds a checkpoint (a finished run returns at once); an entry's own ``train``
+  command replaces it (``{run}`` and ``{seed}`` are filled in). Agents that neither learn nor name a
+  ``train`` command are only evaluated.
+* **eval**: ``savibench eval`` of the checkpoint (``RUN/checkpoint.pt``, the one whose budget is the plan's,
+  or the entry's ``checkpoint``) on each task into ``RUN/results-{task}.json``; it resumes an unfinished file,
+  and a complete one is not run again.
+* **submit**: ``savibench leaderboard submit`` of that file (replayed, and re-run where the checkpoint ships).
+  A file already on its board is not submitted again. The leaderboard keeps one entry per agent, so only
+  an entry's first seed is submitted; the other seeds' results stay in their runs for paired comparisons.
+
+Every learning agent gets the plan's one ``budget``; an entry cannot set its own.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shlex
+import subprocess
+import sys
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from savibench.errors import SavibenchError
+from savibench.leaderboard import DEFAULT_ROOT, board_path
+
+PLAN_PATH = Path("leaderboards/plan.toml")
+PLAN_KEYS = {"preset", "budget", "entry"}
+ENTRY_KEYS = {"agent", "tasks", "train_task", "seeds", "perfect_stopping", "train", "checkpoint", "episodes"}
+
+
+@dataclass(frozen=True)
+class PlanEntry:
+    """One agent's entries: trained (if it learns) on ``train_task`` per seed, evaluated on each of ``tasks``."""
+
+    agent: str
+    tasks: tuple[str, ...]
+    train_task: str = "unheard"
+    seeds: tuple[int, ...] = (0,)
+    perfect_stopping: bool = False
+    train: tuple[str, ...] | None = None  # an offline-trained agent's own command, with {run} and {seed}
+    checkpoint: str | None = None  # the file its train command leaves, with {run}
+    episodes: int | None = None  # only the first N episodes of each task (quick plans and tests)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A whole plan: the preset and env-step budget shared by every learning agent, and the entries."""
+
+    preset: str
+    budget: int
+    entries: tuple[PlanEntry, ...]
+    runs: Path = DEFAULT_ROOT / "runs"
+    board: Path = DEFAULT_ROOT
+
+
+@dataclass(frozen=True)
+class Step:
+    """One command of a plan: ``kind`` train, eval or submit; ``output`` is the file or folder it writes."""
+
+    kind: str
+    argv: tuple[str, ...]
+    output: Path
+
+    @property
+    def shell(self) -> str:
+        """The command as a user would type it."""
+        return shlex.join(self.argv)
+
+    @property
+    def command(self) -> list[str]:
+        """The command as it is run: ``savibench`` is this Python's ``-m savibench``."""
+        return [sys.executable, "-m", "savibench", *self.argv[1:]] if self.argv[0] == "savibench" else list(self.argv)
+
+
+def _checked_keys(where: str, table: dict, allowed: set[str]) -> None:
+    unknown_keys = sorted(set(table) - allowed)
+    if unknown_keys:
+        raise SavibenchError(f"{where}: unknown key {unknown_keys[0]!r}; the keys are {', '.join(sorted(allowed))}.")
+
+
+def _entry(where: str, table: dict) -> PlanEntry:
+    _checked_keys(where, table, ENTRY_KEYS)
+    if "agent" not in table or "tasks" not in table:
+        raise SavibenchError(f"{where}: an entry needs 'agent' and 'tasks', e.g. agent = \"chen\", "
+                             "tasks = [\"unheard\"].")
+    seeds = table.get("seeds", [0])
+    if not seeds or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
+        raise SavibenchError(f"{where}: seeds {seeds!r} must be a non-empty list of whole numbers >= 0.")
+    episodes = table.get("episodes")
+    if episodes is not None and (isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1):
+        raise SavibenchError(f"{where}: episodes {episodes!r} must be a whole number >= 1 (or left out for all).")
+    if ("train" in table) != ("checkpoint" in table):
+        raise SavibenchError(f"{where}: an own 'train' command needs the 'checkpoint' it leaves, and the other way "
+                             "round.")
+    train = table.get("train")
+    if train is not None and (not isinstance(train, list) or not train or not all(isinstance(a, str) for a in train)):
+        raise SavibenchError(f"{where}: train must be a command as a list of strings, e.g. [\"savibench\", \"data\", "
+                             "\"train\", ...].")
+    return PlanEntry(agent=str(table["agent"]), tasks=tuple(str(t) for t in table["tasks"]),
+                     train_task=str(table.get("train_task", "unheard")), seeds=tuple(seeds),
+                     perfect_stopping=bool(table.get("perfect_stopping", False)),
+                     train=tuple(train) if train is not None else None, checkpoint=table.get("checkpoint"),
+                     episodes=episodes)
+
+
+def load_plan(path: str | Path = PLAN_PATH, runs: Path | None = None, board: Path | None = None) -> Plan:
+    """Read and check a plan file: known keys, installed agents, existing tasks, one positive budget.
+
+    ``runs`` and ``board`` default to the ``runs/`` folder and the leaderboard folder next to the plan.
+    """
+    from savibench.agents import get_plugin
+    from savibench.sim.presets import get_preset
+    from savibench.tasks import load_task
+
+    path = Path(path)
+    if not path.is_file():
+        raise SavibenchError(f"plan {path} does not exist; pass --plan PATH (the shipped one is {PLAN_PATH}).")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SavibenchError(f"plan {path} is not valid TOML: {exc}.") from None
+    _checked_keys(str(path), data, PLAN_KEYS)
+    budget = data.get("budget")
+    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
+        raise SavibenchError(f"{path}: budget {budget!r} must be the env steps of every learning agent, e.g. 2000000.")
+    preset = str(data.get("preset", "cpu"))
+    get_preset(preset)
+    entries = tuple(_entry(f"{path} entry {k + 1}", table) for k, table in enumerate(data.get("entry", [])))
+    if not entries:
+        raise SavibenchError(f"{path} has no [[entry]] tables; add one per agent (see `savibench reproduce --help`).")
+    for entry in entries:
+        get_plugin(entry.agent)
+        for task in (*entry.tasks, entry.train_task):
+            load_task(task)
+    folder = path.parent
+    return Plan(preset, budget, entries, runs=runs or folder / "runs", board=board or folder)
+
+
+def _learns(agent: str) -> bool:
+    from savibench.agents import get_plugin
+
+    return bool(getattr(get_plugin(agent).load(), "trains", False))
+
+
+def simulator_tag() -> str:
+    """The homes' generator and the acoustics' versions, e.g. ``g3a1``: a run made with others is another run."""
+    from savibench.sim.acoustics import ACOUSTICS_VERSION
+    from savibench.sim.presets import GENERATOR_VERSION
+
+    return f"{GENERATOR_VERSION}{ACOUSTICS_VERSION}"
+
+
+def run_folder(plan: Plan, entry: PlanEntry, seed: int) -> Path:
+    """Where an entry's seed trains and keeps its results files; named by the simulator's versions too, so that
+    a run made on older homes or acoustics is never resumed or evaluated as if it were current."""
+    tag = simulator_tag()
+    if entry.train is None and not _learns(entry.agent):
+        return plan.runs / f"{entry.agent}{'-ps' if entry.perfect_stopping else ''}-{plan.preset}-{tag}-s{seed}"
+    return plan.runs / f"{entry.agent}-{entry.train_task}-{plan.preset}-{tag}-s{seed}"
+
+
+def _train_step(plan: Plan, entry: PlanEntry, seed: int, run: Path) -> Step | None:
+    if entry.train is not None:
+        return Step("train", tuple(part.format(run=run, seed=seed) for part in entry.train), run)
+    if not _learns(entry.agent):
+        return None
+    argv = ["savibench", "train", "--agent", entry.agent, "--task", entry.train_task,
+            "--preset", plan.preset, "--steps", str(plan.budget), "--seed", str(seed), "--out", str(run)]
+    if (run / "checkpoint.pt").is_file():
+        argv.append("--resume")
+    return Step("train", tuple(argv), run)
+
+
+def _checkpoint(entry: PlanEntry, run: Path) -> str | None:
+    if entry.checkpoint is not None:
+        return entry.checkpoint.format(run=run)
+    return str(run / "checkpoint.pt") if _learns(entry.agent) else None
+
+
+def plan_steps(plan: Plan, agents: tuple[str, ...] = (), tasks: tuple[str, ...] = ()) -> list[Step]:
+    """Every command of ``plan`` in order (only those of ``agents`` and ``tasks`` when given)."""
+    steps = []
+    for entry in plan.entries:
+        if agents and entry.agent not in agents:
+            continue
+        for n, seed in enumerate(entry.seeds):
+            run = run_folder(plan, entry, seed)
+            chosen = [t for t in entry.tasks if not tasks or t in tasks]
+            train = _train_step(plan, entry, seed, run) if chosen else None
+            steps += [train] if train else []
+            for task in chosen:
+                results = run / f"results-{task}.json"
+                argv = ["savibench", "eval", "--agent", entry.agent, "--task", task,
+                        "--seed", "0", "--out", str(results)]
+                checkpoint = _checkpoint(entry, run)
+                argv += ["--checkpoint", checkpoint] if checkpoint else []
+                argv += ["--perfect-stopping"] if entry.perfect_stopping else []
+                argv += ["--episodes", str(entry.episodes)] if entry.episodes else []
+                steps.append(Step("eval", tuple(argv), results))
+                if n == 0:
+                    steps.append(Step("submit", ("savibench", "leaderboard", "submit",
+                                                 str(results), "--root", str(plan.board)), results))
+    return steps
+
+
+def _complete(results: Path) -> bool:
+    try:
+        return bool(json.loads(results.read_text()).get("complete"))
+    except (OSError, ValueError):
+        return False
+
+
+def _on_board(plan: Plan, results: Path) -> bool:
+    """Whether this very results file (by content) is already an entry of its task's board."""
+    task = json.loads(results.read_text())["task"]
+    digest = hashlib.sha256(results.read_bytes()).hexdigest()[:12]
+    board = board_path(task, plan.board)
+    return board.is_file() and any(e["results"].endswith(f"-{digest}.json")
+                                   for e in json.loads(board.read_text())["entries"])
+
+
+def is_done(plan: Plan, step: Step) -> bool:
+    """Whether ``step`` has nothing left to do (train steps always ask the trainer, which returns at once
+    when its run is finished)."""
+    if step.kind == "eval":
+        return _complete(step.output)
+    if step.kind == "submit":
+        return _complete(step.output) and _on_board(plan, step.output)
+    return False
+
+
+def run_plan(plan: Plan, steps: list[Step], say: Callable[[str], None] = print,
+             run: Callable[..., subprocess.CompletedProcess] = subprocess.run) -> int:
+    """Run ``steps`` in order, skipping finished ones; the number run. A failing command stops the plan
+    with a one-line error naming it (run the plan again to go on from there)."""
+    ran = 0
+    for k, step in enumerate(steps, start=1):
+        if is_done(plan, step):
+            say(f"[{k}/{len(steps)}] done already: {step.kind} {step.output}")
+            continue
+        say(f"[{k}/{len(steps)}] {step.shell}")
+        step.output.parent.mkdir(parents=True, exist_ok=True)
+        if run(step.command).returncode != 0:
+            raise SavibenchError(f"step {k}/{len(steps)} ({step.kind} {step.output}) failed: {step.shell}; fix it and "
+                                 "run the plan again, finished steps are skipped.")
+        ran += 1
+    return ran

@@ -1,0 +1,84 @@
+"""`savibench reproduce`: the plan of every leaderboard entry, one budget, resumable steps."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from savibench.errors import SavibenchError
+from savibench.reproduce import PLAN_PATH, load_plan, plan_steps, run_plan, simulator_tag
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def write_plan(folder: Path, body: str, budget: str = "budget = 3000") -> Path:
+    path = folder / "plan.toml"
+    path.write_text(f'preset = "cpu"\n{budget}\n{body}')
+    return path
+
+
+def test_the_shipped_plan_names_installed_agents_and_gives_every_learner_the_one_budget():
+    plan = load_plan(REPO / PLAN_PATH)
+    steps = plan_steps(plan)
+    trains = [s for s in steps if s.kind == "train" and s.argv[1] == "train"]
+    assert trains and all(s.argv[s.argv.index("--steps") + 1] == str(plan.budget) for s in trains)
+    assert {e.agent for e in plan.entries} >= {"oracle", "random", "chen", "gan"}
+    assert all(simulator_tag() in str(s.output) for s in steps)  # runs of older homes are never resumed
+
+
+@pytest.mark.parametrize("body, message", [
+    ('[[entry]]\nagent = "chen"\ntasks = ["unheard"]\nbudget = 10\n', "unknown key 'budget'"),
+    ('[[entry]]\nagent = "chne"\ntasks = ["unheard"]\n', "unknown agent 'chne'. Did you mean 'chen'?"),
+    ('[[entry]]\nagent = "chen"\ntasks = ["unhread"]\n', "unknown task 'unhread'"),
+    ('[[entry]]\nagent = "chen"\n', "an entry needs 'agent' and 'tasks'"),
+    ('[[entry]]\nagent = "gan"\ntasks = ["unheard"]\ntrain = ["savibench", "data"]\n', "needs the 'checkpoint'"),
+    ('[[entry]]\nagent = "chen"\ntasks = ["unheard"]\nseeds = []\n', "seeds [] must be a non-empty list"),
+    ("", "has no [[entry]] tables"),
+])
+def test_a_bad_plan_is_refused_in_one_line_naming_what_is_wrong(tmp_path, body, message):
+    with pytest.raises(SavibenchError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        load_plan(write_plan(tmp_path, body))
+
+
+def test_a_plan_without_a_budget_is_refused(tmp_path):
+    with pytest.raises(SavibenchError, match="budget None must be the env steps"):
+        load_plan(write_plan(tmp_path, '[[entry]]\nagent = "chen"\ntasks = ["unheard"]\n', budget=""))
+
+
+def test_a_learner_trains_on_the_budget_then_resumes_and_only_its_first_seed_is_submitted(tmp_path):
+    plan = load_plan(write_plan(tmp_path, '[[entry]]\nagent = "chen"\ntasks = ["unheard"]\nseeds = [0, 1]\n'))
+    steps = plan_steps(plan)
+    assert [s.kind for s in steps] == ["train", "eval", "submit", "train", "eval"]
+    first = steps[0].argv
+    assert first[:4] == ("savibench", "train", "--agent", "chen") and "--resume" not in first
+    assert first[first.index("--steps") + 1] == "3000" and first[first.index("--seed") + 1] == "0"
+    assert steps[1].argv[steps[1].argv.index("--checkpoint") + 1] == str(steps[0].output / "checkpoint.pt")
+    ran = []
+    assert run_plan(plan, steps, say=lambda line: None,
+                    run=lambda argv: ran.append(argv) or subprocess.CompletedProcess(argv, 0)) == 5
+    assert ran[0][:3] == [sys.executable, "-m", "savibench"]
+    (steps[0].output / "checkpoint.pt").parent.mkdir(parents=True, exist_ok=True)
+    (steps[0].output / "checkpoint.pt").write_bytes(b"")
+    assert "--resume" in plan_steps(plan)[0].argv  # a started run continues instead of starting over
+
+
+def test_a_failing_step_stops_the_plan_naming_the_command(tmp_path):
+    plan = load_plan(write_plan(tmp_path, '[[entry]]\nagent = "chen"\ntasks = ["unheard"]\n'))
+    with pytest.raises(SavibenchError, match=r"step 1/3 \(train .*\) failed: savibench train --agent chen"):
+        run_plan(plan, plan_steps(plan), say=lambda line: None,
+                 run=lambda argv: subprocess.CompletedProcess(argv, 1))
+
+
+def test_a_tiny_plan_evaluates_and_submits_then_has_nothing_left_to_do(tmp_path):
+    plan = load_plan(write_plan(tmp_path, '[[entry]]\nagent = "random"\ntasks = ["unheard"]\nperfect_stopping = true\n'
+                                          "episodes = 2\n"))
+    steps = plan_steps(plan)
+    assert [s.kind for s in steps] == ["eval", "submit"]
+    assert run_plan(plan, steps, say=lambda line: None) == 2
+    board = json.loads((tmp_path / "unheard.json").read_text())
+    assert [e["agent"] for e in board["entries"]] == ["random"] and board["entries"][0]["num_episodes"] == 2
+    assert run_plan(plan, plan_steps(plan), say=lambda line: None) == 0  # run again: every step is done
