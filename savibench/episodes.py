@@ -1,12 +1,12 @@
 """Episode datasets: generation by the SAVi rules, habitat's on-disk layout, validation.
 
 An episode names a scene, a start pose, a goal object instance, the sound (its category; the task
-chooses which third of the clip plays), the clip ``offset`` and the sound ``duration``, and
-optionally a distractor (sound and node). Rules (DESIGN.md §4): geodesic distance from the start to
-the nearest goal view point > 4 m and geodesic / Euclidean > 1.1 (Euclidean to that same view
-point); duration ~ Normal(15, 9) s clipped to [5, 500] and rounded to whole seconds; a distractor
-stands at a node at least 3 m (geodesic) from every goal view point. ``num_action`` (n*) is the
-fewest actions (moves, turns and the final STOP) that reach a goal view point from the start pose.
+chooses which third of the clip plays), the clip ``offset`` and the sound ``duration``, and optionally a
+distractor (sound and node). Rules (the SAVi paper's and SoundSpaces'): geodesic distance from the start
+to the nearest goal view point > 4 m and geodesic / Euclidean > 1.1 (Euclidean to that same view point);
+duration ~ Normal(15, 9) s clipped to [5, 500] and rounded to whole seconds; a distractor stands at a
+node at least 3 m (geodesic) from every goal view point. ``num_action`` (n*) is the fewest actions
+(moves, turns and the final STOP) that reach a goal view point from the start pose.
 
 Files: ``{root}/{preset}/{split}/{split}.json.gz`` holding ``{"format_version", "content_hash",
 "preset", "split", "seed", "episodes": [...]}``; the hash covers the episodes list.

@@ -1,7 +1,7 @@
 """Leaderboards: accept a results file only after replaying it, then rank, show and compare entries.
 
 A submission is replayed first: every episode's actions are stepped through the simulator and the
-metrics it reports must equal the file's, episode by episode and in the aggregate (DESIGN.md §7).
+metrics it reports must equal the file's, episode by episode and in the aggregate.
 Replay proves the arithmetic, not who produced the actions, so an entry whose agent is installed
 here (with its checkpoint, if it needs one) is also re-run by the leaderboard; identical actions
 mark it *verified*, otherwise it is *replayed*. On disk, under ``root``::

@@ -1,9 +1,10 @@
 """Navigation metrics per episode and their scene-clustered bootstrap intervals.
 
-Per episode (DESIGN.md §5): success, SPL, SNA, distance to goal (DTG), normalised DTG, success when
-silent (SWS) and the episode's silence ratio. Across episodes: means with 95% bootstrap intervals
-clustered by scene, and paired differences between two agents on the same episodes (§7). Everything
-here is a pure function of numbers the simulator hands over; nothing touches the simulator.
+Per episode (as the SAVi paper and SoundSpaces define them): success, SPL, SNA, distance to goal (DTG),
+normalised DTG, success when silent (SWS) and the episode's silence ratio. Across episodes: means with
+95% bootstrap intervals clustered by scene, and paired differences between two agents on the same
+episodes. Everything here is a pure function of numbers the simulator hands over; nothing touches the
+simulator.
 
 Example::
 
@@ -88,7 +89,7 @@ class EpisodeOutcome:
 
 
 def episode_metrics(outcome: EpisodeOutcome) -> dict[str, float]:
-    """Return every metric of one episode, keyed as :data:`EPISODE_METRICS` (DESIGN.md §5).
+    """Return every metric of one episode, keyed as :data:`EPISODE_METRICS`.
 
     success and sws are 0/1; spl and sna lie in [0, 1]; dtg is in metres and defined for failures
     too; normalized_dtg = dtg / d0; silence_ratio = n* / sound duration in steps (> 1 means no agent
@@ -248,7 +249,7 @@ def paired_difference(
 
     ``a`` and ``b`` map episode id to one metric's value; ``scene_of`` maps episode id to scene id.
     Episodes only one agent ran are ignored. Pairing removes the episode-difficulty variance that
-    makes overlapping per-agent intervals a poor test (DESIGN.md §7).
+    makes overlapping per-agent intervals a poor test.
     """
     shared = sorted(set(a) & set(b))
     if not shared:

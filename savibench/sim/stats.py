@@ -3,7 +3,7 @@
 The random walker is the paper's Random baseline with perfect stopping: uniform over MOVE_FORWARD,
 TURN_LEFT and TURN_RIGHT, and it succeeds the first time it stands on a view point of the goal
 instance within 500 steps. Starts are episode-like: geodesic distance to the goal > 4 m and
-geodesic / Euclidean > 1.1 (DESIGN.md §4). From the same starts, :func:`openings_on_path` counts the
+geodesic / Euclidean > 1.1 (:mod:`savibench.episodes`). From the same starts, :func:`openings_on_path` counts the
 doorways and wide openings a shortest path to the goal passes through.
 """
 
