@@ -13,7 +13,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 
 from savibench.sim.scene import Scene  # noqa: E402
 from savibench.sim.semantics import ROOM_TYPES  # noqa: E402
-from savibench.sim.types import WIDE_OPENING  # noqa: E402
+from savibench.sim.types import WIDE_OPENING, ZONE_BOUNDARY  # noqa: E402
 
 _ROOM_CMAP = plt.get_cmap("Pastel1", len(ROOM_TYPES))
 
@@ -32,7 +32,8 @@ def save_figure(fig, out: Path, dpi: float | None = None) -> Path:
 def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True, ids: bool = False) -> None:
     """Draw rooms (coloured by type), doorways and wide openings, navigation nodes/edges and objects onto ``ax``.
 
-    Doorways are white gaps in the walls; wide openings white gaps with a green dashed line. With ``ids``
+    Doorways are white gaps in the walls; wide openings white gaps with a green dashed line; zone boundaries
+    (no wall between two zones of one open area) a thin dotted grey line. With ``ids``
     each object is labelled ``#id category`` (the id ``sounds listen --object`` and episodes use).
     """
     for room in scene.rooms:
@@ -47,6 +48,9 @@ def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True, id
         ax.plot([ax_, bx], [ay, by], color="white", linewidth=2.4, solid_capstyle="butt")
         if door.kind == WIDE_OPENING:
             ax.plot([ax_, bx], [ay, by], color="tab:green", linewidth=1.2, linestyle=(0, (2, 1.5)), zorder=2)
+        elif door.kind == ZONE_BOUNDARY:  # no wall: the room outlines' black line is painted over, then dotted
+            ax.plot([ax_, bx], [ay, by], color="white", linewidth=2.4, solid_capstyle="butt", zorder=2)
+            ax.plot([ax_, bx], [ay, by], color="dimgray", linewidth=0.9, linestyle=(0, (1, 2)), zorder=2)
     if graph:
         pos = scene.node_positions
         src, heading = np.nonzero(scene.forward_table >= 0)
@@ -80,8 +84,10 @@ def save_scene_map(scene: Scene, path: Path, ids: bool = False) -> Path:
     fig, ax = plt.subplots(figsize=(max(6, xmax * 0.45), max(4, ymax * 0.45)), dpi=150)
     draw_scene_map(scene, ax, ids=ids)
     wide = sum(d.kind == WIDE_OPENING for d in scene.doorways)
-    ax.set_title(f"{scene.scene_id}: {len(scene.rooms)} rooms, {len(scene.doorways) - wide} doors, "
-                 f"{wide} wide openings (green dashes), {len(scene.objects)} objects, {scene.num_nodes} nodes")
+    zones = sum(d.kind == ZONE_BOUNDARY for d in scene.doorways)
+    ax.set_title(f"{scene.scene_id}: {len(scene.rooms)} rooms and zones, {len(scene.doorways) - wide - zones} doors, "
+                 f"{wide} wide openings (green dashes), {zones} zone boundaries (grey dots), {len(scene.objects)} "
+                 f"objects, {scene.num_nodes} nodes", fontsize=8)
     return save_figure(fig, path)
 
 

@@ -33,7 +33,9 @@ def test_cue_statistics_put_the_louder_ear_on_the_side_the_oracle_turns_to(tmp_p
     assert math.isclose(sum(share for _, _, share in r["ild_bands"]), 1.0)
     assert sum(count for *_, count in r["level_by_distance"]) == r["sounding"]
     rooms = r["by_room"]
-    assert rooms["goal room"]["steps"] + rooms["other rooms"]["steps"] == rooms["all"]["steps"] == r["sounding"]
+    assert rooms["goal area"]["steps"] + rooms["other areas"]["steps"] == rooms["all"]["steps"] == r["sounding"]
+    assert math.isclose(sum(r["openings"].values()), 1.0)
+    assert r["openings"]["0"] == rooms["goal area"]["steps"] / r["sounding"]
     assert plot_cues(r, tmp_path / "cues.png").stat().st_size > 10_000
 
 

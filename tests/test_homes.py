@@ -1,9 +1,9 @@
-"""Homes v2 (issue 13): view points that see their object, rooms that hold what such rooms hold, and wide
-openings only inside the open-plan living area.
+"""Homes v2 (issue 13): view points that see their object, rooms that hold what such rooms hold, and open
+plans whose living, dining, kitchen and hallway zones share no wall.
 
 Each test uses only names the g2 generator had too, so it can be run against it: on g2 the first fails
 (cpu-test-00 has view points behind walls), the second (bathrooms without a sink, bedrooms without a bed)
-and the third (no wide openings at all) as well.
+and the third (no zone boundaries at all) as well.
 """
 
 from __future__ import annotations
@@ -94,22 +94,51 @@ def test_nothing_stands_or_hangs_in_a_doorway(home):
     assert not blocking, f"objects in doorway cells: {blocking[:5]}"
 
 
-def test_wide_openings_join_only_open_plan_rooms():
+def test_open_plan_rooms_are_zones_of_one_area_with_no_wall_between_them():
+    """Generator g4: adjacent open-plan rooms of an open home share no wall at all; everything else is a 1 m door.
+    (On g3 this fails: its 2-4 m wide openings left the rest of the shared wall standing.)"""
+    from savibench.sim.layout import _shared_edges
     from savibench.sim.presets import scene_seed
+    from savibench.sim.types import ZONE_BOUNDARY, open_areas
 
-    wide = 0
+    zones = 0
     for preset, split, index in HOMES:
         plan, _, _, _ = generate_layout(preset, scene_seed(split, index))
+        shared = _shared_edges(plan.cell_room)
         for door in plan.doorways:
             types = {plan.rooms[r].type for r in door.rooms}
-            if getattr(door, "kind", "door") == "door":
-                assert door.width == 1.0
+            if door.kind != ZONE_BOUNDARY:
+                assert door.kind == "door" and door.width == 1.0
                 continue
-            wide += 1
-            assert types <= OPEN_PLAN, f"a wide opening joins {sorted(types)}"
-            assert door.width in (2.0, 3.0, 4.0)
-            assert door.height >= plan.height  # no lintel: the opening reaches the ceiling
-    assert wide >= len(HOMES)  # most homes are open-plan, several openings each
+            zones += 1
+            assert types <= OPEN_PLAN, f"a zone boundary joins {sorted(types)}"
+            assert door.width == len(shared[door.rooms])  # the whole shared wall is open ...
+            assert door.height >= plan.height  # ... from floor to ceiling
+        area = open_areas(len(plan.rooms), plan.doorways)
+        for a, b in shared:  # zones of one area are rooms of the open plan; rooms behind doors are areas of their own
+            if area[a] == area[b] and a != b:
+                assert {plan.rooms[a].type, plan.rooms[b].type} <= OPEN_PLAN
+    assert zones >= len(HOMES)  # most homes are open-plan, several zones each
+
+
+def test_walking_between_zones_crosses_no_opening():
+    """A bedroom behind a door off a living room whose kitchen is a zone: one opening from the bedroom to the
+    kitchen; with a wall and a door between living room and kitchen instead, two."""
+    from savibench.sim.layout import floor_plan_from_rooms
+    from savibench.sim.placement import Placement
+    from savibench.sim.scene import scene_from_plan
+    from savibench.sim.stats import openings_on_path
+
+    rooms = [("bedroom", (0, 0, 4, 5)), ("living_room", (4, 0, 9, 5)), ("kitchen", (9, 0, 13, 5))]
+    fridge = [Placement("cabinet", 2, (12.4, 2.0, 12.9, 3.0), 1, (1.0, 0.5, 0.9), 0.0)]
+    zoned = scene_from_plan(floor_plan_from_rooms(rooms, [(4.0, 2.5)], zones=[(9.0, 2.5, 5)]), fridge,
+                            image_size=8, name="zoned")
+    closed = scene_from_plan(floor_plan_from_rooms(rooms, [(4.0, 2.5), (9.0, 2.5)]), fridge, image_size=8,
+                             name="closed")
+    for scene, expected in ((zoned, 1), (closed, 2)):
+        assert [o.room for o in scene.objects] == [2]  # the cabinet has view points in the kitchen
+        assert openings_on_path(scene, scene.objects[0].id, np.array([scene.node_at(1.5, 2.5)]))[0] == expected
+    assert len(set(zoned.node_area.tolist())) == 2 and len(set(closed.node_area.tolist())) == 3
 
 
 def test_a_wide_opening_reaches_the_acoustics_as_a_portal_of_its_width():
@@ -169,5 +198,5 @@ def test_scenes_show_labels_and_lists_object_ids_and_stats_counts_openings(cpu_t
     assert (tmp_path / "cpu-test-00_map.png").stat().st_size > 10_000
     stats = runner.invoke(app, ["stats", "--limit", "1"], env={"COLUMNS": "200"})
     assert stats.exit_code == 0, stats.output
-    assert "wide" in stats.output and "openings (doors + wide openings) on the shortest path" in stats.output
+    assert "zone edges" in stats.output and "openings (doors + wide openings; zone boundaries" in stats.output
     assert "bathroom" in stats.output and "living room" in stats.output

@@ -9,8 +9,11 @@ target still sounds, reads two cues from the observed spectrogram, as an agent c
   well the cue alone tells which way to turn;
 * the mean level (dB of the magnitude, both ears), per band of geodesic distance to the goal.
 
-The ILD figures are given over all sounding steps and apart for steps in the goal's room and in
-another room, where the sound arrives through doorways and the listener's room's reverberation.
+The ILD figures are given over all sounding steps and apart for steps in the goal's area (its room, or
+the open-plan area its zone belongs to) and in another, where the sound arrives through doorways and
+the listener's room's reverberation. ``openings`` is the share of sounding steps 0, 1 and 2 or more
+openings (doors, wide openings) away from the goal along the shortest path
+(:func:`savibench.sim.stats.openings_on_path`).
 
 These are the numbers to read when a learner does not pick up the sound: a cue whose d' is well
 below 1 needs many samples to be of any use. ``samples`` keeps the per-step values (numpy arrays)
@@ -27,6 +30,7 @@ from savibench.envs.runtime import TaskRuntime
 from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.errors import SavibenchError
 from savibench.planning import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
+from savibench.sim.stats import openings_on_path
 
 HIGH_BAND = slice(24, None)  # spectrogram rows from 3 kHz (each row pools four 31.25 Hz STFT bins)
 DISTANCE_BANDS = ((0.0, 5.0), (5.0, 10.0), (10.0, 20.0), (20.0, np.inf))  # m of geodesic distance
@@ -47,12 +51,17 @@ def run_cue_bench(task: str = "unheard", split: str = "val", episodes: int = 100
     env = BatchedAudioNavEnv(num_envs, runtime=runtime, observation_keys=("spectrogram",))
     rng = np.random.default_rng(seed)
     observations, infos = env.reset(seed=seed)
-    ild, level, oracle, distance, same_room = [], [], [], [], []
+    ild, level, oracle, distance, openings = [], [], [], [], []
+    from_goal: dict[tuple[str, int], np.ndarray] = {}  # (scene, object) -> openings from every node
     for _ in range(steps):
         facts = infos["privileged"]
         sounding = np.asarray(facts["sound_on"], dtype=bool)
-        in_goal_room = [s.scene.node_room[s.node] == s.episode.goal_room for s in env.batch.states]
-        same_room.append(np.array(in_goal_room)[sounding])
+        for s in env.batch.states:
+            key = (s.scene.scene_id, s.episode.object_id)
+            if key not in from_goal:
+                from_goal[key] = openings_on_path(s.scene, s.episode.object_id, np.arange(s.scene.num_nodes))
+        crossed = [from_goal[(s.scene.scene_id, s.episode.object_id)][s.node] for s in env.batch.states]
+        openings.append(np.array(crossed)[sounding])
         magnitude = np.expm1(observations["spectrogram"][sounding].astype(np.float64))  # undo the log1p
         high = _decibels(magnitude[:, HIGH_BAND])
         ild.append(high[:, 0] - high[:, 1])
@@ -61,16 +70,18 @@ def run_cue_bench(task: str = "unheard", split: str = "val", episodes: int = 100
         distance.append(np.asarray(facts["geodesic_distance"], dtype=float)[sounding])
         observations, _, _, _, infos = env.step(rng.integers(MOVE_FORWARD, TURN_RIGHT + 1, num_envs))
     env.close()
-    ild, level, oracle, distance, same_room = (np.concatenate(parts)
-                                               for parts in (ild, level, oracle, distance, same_room))
-    everywhere = np.ones(len(ild), dtype=bool)
+    ild, level, oracle, distance, openings = (np.concatenate(parts)
+                                              for parts in (ild, level, oracle, distance, openings))
+    everywhere, same_room = np.ones(len(ild), dtype=bool), openings == 0
     by_room = {where: _ild_by_action(ild[chosen], oracle[chosen])
-               for where, chosen in (("all", everywhere), ("goal room", same_room), ("other rooms", ~same_room))}
+               for where, chosen in (("all", everywhere), ("goal area", same_room), ("other areas", ~same_room))}
     return {"task": task, "split": split, "steps": steps * num_envs, "sounding": len(ild),
             "ild_by_action": by_room["all"][0], "d_prime": by_room["all"][1],
             "by_room": {where: {"steps": int(n), "ild_by_action": figures[0], "d_prime": figures[1]}
                         for (where, figures), n in zip(by_room.items(), (len(ild), same_room.sum(), (~same_room).sum()),
                                                        strict=True)},
+            "openings": {k: float(np.mean(openings == n) if n < 2 else np.mean(openings >= 2)) if len(ild) else 0.0
+                         for k, n in (("0", 0), ("1", 1), ("2+", 2))},
             "ild_bands": [(lo, hi, float(np.mean((ild >= lo) & (ild < hi))) if len(ild) else 0.0)
                           for lo, hi in ILD_BANDS],
             "level_by_distance": [(lo, hi, float(level[m].mean()), float(level[m].std()), int(m.sum()))
@@ -93,7 +104,7 @@ def _ild_by_action(ild: np.ndarray, oracle: np.ndarray) -> tuple[dict, float]:
 
 
 def plot_cues(result: dict, out) -> Path:
-    """Histograms of the 3-8 kHz ILD per oracle movement, in the goal's room and elsewhere; level against
+    """Histograms of the 3-8 kHz ILD per oracle movement, in the goal's area and elsewhere; level against
     distance. Writes the PNG ``out`` and returns its path."""
     import matplotlib
 
@@ -105,7 +116,7 @@ def plot_cues(result: dict, out) -> Path:
     samples = result["samples"]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
     bins = np.linspace(-10, 10, 61)
-    rooms = (("goal room", samples["same_room"]), ("other rooms", ~samples["same_room"]))
+    rooms = (("goal area", samples["same_room"]), ("other areas", ~samples["same_room"]))
     for ax, (where, chosen) in zip(axes[:2], rooms, strict=True):
         for name, action, colour in (("forward", MOVE_FORWARD, "grey"), ("left", TURN_LEFT, "tab:blue"),
                                      ("right", TURN_RIGHT, "tab:red")):

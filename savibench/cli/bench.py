@@ -151,6 +151,8 @@ def cues(task: str = typer.Option("unheard", "--task", help="Task name or TOML p
     console.print(table)
     console.print("LEFT vs RIGHT separation d': " + ", ".join(
         f"{where} {part['d_prime']:.2f} ({part['steps']:,} steps)" for where, part in r["by_room"].items()))
+    console.print("share of sounding steps 0 (the goal's room or open area), 1 and 2+ openings from the goal: "
+                  + ", ".join(f"{k}: {share:.1%}" for k, share in r["openings"].items()))
     console.print("share of sounding steps per ILD band: "
                   + ", ".join(f"{lo:+.0f}..{hi:+.0f} dB {share:.0%}" for lo, hi, share in r["ild_bands"]))
     table = Table("geodesic distance (m)", "level mean (dB)", "sd (dB)", "steps",

@@ -57,8 +57,8 @@ def list_scenes(split: str = typer.Option(None, "--split", help="Only this split
 def stats(split: str = SPLIT, preset: str = PRESET,
           limit: int = typer.Option(None, "--limit", help="Only the first N scenes."),
           seed: int = typer.Option(0, "--seed", help="Seed of the random-walk simulation.")) -> None:
-    """Measure scenes: nodes, rooms by type, doors and wide openings, openings from start to goal, objects,
-    instances per category, random-walk success."""
+    """Measure scenes: nodes, rooms (zones) and areas, doors, wide openings and zone boundaries, openings from
+    start to goal, objects, instances per category, random-walk success."""
     from savibench.sim.stats import scene_statistics
 
     check_split(split)
@@ -71,11 +71,12 @@ def stats(split: str = SPLIT, preset: str = PRESET,
         for i in range(count):
             rows.append(scene_statistics(navigation_scene(split, i, preset), rng))
             bar.advance(task)
-    columns = ("nodes", "rooms", "doors", "wide_openings", "objects", "categories", "instances_per_category",
-               "goal_has_other_instance", "random_walk_success")
-    formats = ("{:.0f}", "{:.1f}", "{:.1f}", "{:.1f}", "{:.0f}", "{:.1f}", "{:.2f}", "{:.0%}", "{:.1%}")
-    table = Table("scene", "nodes", "rooms", "doors", "wide", "objects", "categories", "inst/category",
-                  "goal has twin", "random walk SR",
+    columns = ("nodes", "rooms", "areas", "doors", "wide_openings", "zone_boundaries", "objects", "categories",
+               "instances_per_category", "goal_has_other_instance", "random_walk_success")
+    formats = ("{:.0f}", "{:.1f}", "{:.1f}", "{:.1f}", "{:.1f}", "{:.1f}", "{:.0f}", "{:.1f}", "{:.2f}", "{:.0%}",
+               "{:.1%}")
+    table = Table("scene", "nodes", "rooms", "areas", "doors", "wide", "zone edges", "objects", "categories",
+                  "inst/category", "goal has twin", "random walk SR",
                   title=f"{preset} {split}: random walker with perfect stopping, 500 steps")
     for r in rows:
         table.add_row(r["scene_id"], *(f.format(r[c]) for c, f in zip(columns, formats, strict=True)))
@@ -86,8 +87,11 @@ def stats(split: str = SPLIT, preset: str = PRESET,
     crossed = np.concatenate([np.asarray(r["openings_on_path"], dtype=int) for r in rows])
     if len(crossed):
         shares = ", ".join(f"{k}: {np.mean(crossed == k):.0%}" for k in range(5)) + f", 5+: {np.mean(crossed >= 5):.0%}"
-        console.print(f"openings (doors + wide openings) on the shortest path from an episode-like start to the goal, "
-                      f"{len(crossed):,} starts: mean {crossed.mean():.2f}; {shares}")
+        console.print(f"openings (doors + wide openings; zone boundaries within an open area are none) on the "
+                      f"shortest path from an episode-like start to the goal, {len(crossed):,} starts: mean "
+                      f"{crossed.mean():.2f}; {shares}")
+    console.print("rooms: every room and every zone of an open-plan area; areas: the open areas and the rooms behind "
+                  "doors, each counted once.", highlight=False)
 
 
 def _room_table(rows: list[dict], title: str) -> Table:

@@ -7,12 +7,15 @@ straight grid edge through its centre. The rooms get a real home's mix of types 
 the largest is the living room, a dining room and the kitchen are chosen next to it where the plan
 allows, bathrooms and laundries/closets take the smallest rooms.
 
-In an open-plan home (a share :attr:`ScenePreset.open_plan_share` of homes) every pair of adjacent
-open-plan rooms (:data:`~savibench.sim.semantics.OPEN_PLAN_ROOM_TYPES`: living, dining, kitchen,
-hallways) is joined by a wide opening of 2-4 cell edges that reaches the ceiling; the rooms stay
-rectangles, so the acoustics see each as a box and each opening as a wide portal. All other rooms are
-joined by 1 m doorways forming a random spanning tree over adjacent rooms (so every room is
-reachable) plus a few extra loops.
+In an open-plan home (a share :attr:`ScenePreset.open_plan_share` of homes) the open-plan rooms
+(:data:`~savibench.sim.semantics.OPEN_PLAN_ROOM_TYPES`: living, dining, kitchen, hallways) are typed
+zones of one open area: every adjacent pair is joined by a zone boundary, the whole wall they share
+left out from floor to ceiling (:data:`~savibench.sim.types.ZONE_BOUNDARY`). Each zone stays a
+rectangle with its own type, so objects follow its room type's priors and the acoustics see a box per
+zone and the boundary as a portal of its width. (Generator g3 joined them by 2-4 m wide openings
+instead; :func:`floor_plan_from_rooms` still builds those.) All other rooms are joined by 1 m doorways
+forming a random spanning tree over adjacent rooms (so every room is reachable) plus a few extra
+loops.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ import numpy as np
 
 from savibench.sim.presets import ScenePreset
 from savibench.sim.semantics import OPEN_PLAN_ROOM_TYPES
-from savibench.sim.types import DOOR_WIDTH, WIDE_OPENING, Doorway, Room
+from savibench.sim.types import DOOR, DOOR_WIDTH, WIDE_OPENING, ZONE_BOUNDARY, Doorway, Room
 
 Rect = tuple[int, int, int, int]  # x0, y0, x1, y1 on integer wall lines
 _STRIP_SHARE = 0.35  # of splits that cut a strip of the minimum room side off one end
@@ -169,22 +172,16 @@ def _pick_door_edge(edges: list[tuple[float, float, int]], rng: np.random.Genera
     return inner[int(rng.integers(len(inner)))]
 
 
-def _pick_opening(edges: list[tuple[float, float, int]], rng: np.random.Generator) -> tuple[float, float, int, int]:
-    """A wide opening along a shared wall of at least 2 edges: (centre x, centre y, axis, width in edges).
-
-    2-4 edges wide, clear of the wall's corners where the wall is long enough.
-    """
-    edges = sorted(edges)
-    width = int(rng.integers(2, min(4, len(edges)) + 1))
-    first = 1 if len(edges) - width >= 2 else 0
-    start = int(rng.integers(first, len(edges) - width - first + 1))
-    run = np.array([e[:2] for e in edges[start:start + width]])
+def _zone_boundary(pair: tuple[int, int], edges: list[tuple[float, float, int]], height: float, index: int) -> Doorway:
+    """The boundary between two zones: the whole (straight, contiguous) wall they share, floor to ceiling."""
+    run = np.array([e[:2] for e in edges])
     (cx, cy), axis = run.mean(axis=0), edges[0][2]
-    return float(cx), float(cy), axis, width
+    return Doorway(id=index, rooms=pair, center=(float(cx), float(cy)), axis=axis, width=float(len(edges)),
+                   height=height, kind=ZONE_BOUNDARY)
 
 
 def _open_pairs(rooms: list[Room], shared: dict, open_plan: bool) -> set[tuple[int, int]]:
-    """The adjacent pairs of open-plan rooms that a wide opening joins (none in a closed home)."""
+    """The adjacent pairs of open-plan rooms that a zone boundary joins (none in a closed home)."""
     if not open_plan:
         return set()
     return {pair for pair, edges in shared.items() if len(edges) >= 2
@@ -193,7 +190,7 @@ def _open_pairs(rooms: list[Room], shared: dict, open_plan: bool) -> set[tuple[i
 
 def _place_doorways(rooms: list[Room], cell_room: np.ndarray, preset: ScenePreset, open_plan: bool,
                     rng: np.random.Generator) -> list[Doorway]:
-    """Wide openings between the open-plan rooms, then a random spanning tree of doorways, plus extra loops.
+    """Zone boundaries between the open-plan rooms, then a random spanning tree of doorways, plus extra loops.
 
     Bathrooms are leaves where the plan allows (one doorway, from a room that is not a bathroom), so
     nobody walks through a bathroom to reach the rest of the home; hallways are joined first.
@@ -232,9 +229,7 @@ def _place_doorways(rooms: list[Room], cell_room: np.ndarray, preset: ScenePrese
     doorways = []
     for pair in sorted(set(chosen) | openings):
         if pair in openings:
-            cx, cy, axis, width = _pick_opening(shared[pair], rng)
-            doorways.append(Doorway(id=len(doorways), rooms=pair, center=(cx, cy), axis=axis, width=float(width),
-                                    height=rooms[pair[0]].height, kind=WIDE_OPENING))
+            doorways.append(_zone_boundary(pair, sorted(shared[pair]), rooms[pair[0]].height, len(doorways)))
         else:
             cx, cy, axis = _pick_door_edge(shared[pair], rng)
             doorways.append(Doorway(id=len(doorways), rooms=pair, center=(cx, cy), axis=axis, width=DOOR_WIDTH))
@@ -276,12 +271,14 @@ def generate_floor_plan(preset: ScenePreset, rng: np.random.Generator) -> FloorP
 
 def floor_plan_from_rooms(rooms: list[tuple[str, Rect]], doors: list[tuple[float, float]],
                           height: float = 2.7, absorption: float = 0.2,
-                          openings: list[tuple[float, float, int]] = ()) -> FloorPlan:
+                          openings: list[tuple[float, float, int]] = (),
+                          zones: list[tuple[float, float, int]] = ()) -> FloorPlan:
     """A hand-built floor plan: rooms as (type, (x0, y0, x1, y1)) tiling a block, doors by centre.
 
     A door centre lies on a shared wall line at a cell's middle, e.g. (4.0, 1.5) on the wall x = 4.
     ``openings`` are wide openings as (centre x, centre y, width in cell edges), e.g. (4.0, 2.0, 2) spans
-    y = 1..3 on the wall x = 4; they reach the ceiling.
+    y = 1..3 on the wall x = 4; they reach the ceiling. ``zones`` are zone boundaries given the same way
+    (their width should be the whole wall the two rooms share).
     """
     built = [Room(id=k, type=t, bounds=tuple(int(v) for v in r), height=height, absorption=absorption)
              for k, (t, r) in enumerate(rooms)]
@@ -289,14 +286,16 @@ def floor_plan_from_rooms(rooms: list[tuple[str, Rect]], doors: list[tuple[float
     depth = max(r.bounds[3] for r in built)
     cell_room = _cells_of([r.bounds for r in built], width, depth)
     doorways = []
-    for cx, cy, *wide in [(*d, ) for d in doors] + [tuple(o) for o in openings]:
+    kinds = [DOOR] * len(doors) + [WIDE_OPENING] * len(openings) + [ZONE_BOUNDARY] * len(zones)
+    for kind, (cx, cy, *wide) in zip(kinds, [(*d, ) for d in doors] + [tuple(o) for o in [*openings, *zones]],
+                                     strict=True):
         axis = 1 if float(cx).is_integer() else 0
         ex, ey = (cx, cy) if not wide else Doorway(0, (0, 0), (cx, cy), axis, float(wide[0])).edge_centres[0]
         if axis == 1:
             pair = (int(cell_room[int(ex) - 1, int(ey)]), int(cell_room[int(ex), int(ey)]))
         else:
             pair = (int(cell_room[int(ex), int(ey) - 1]), int(cell_room[int(ex), int(ey)]))
-        shape = {"width": float(wide[0]), "height": height, "kind": WIDE_OPENING} if wide else {}
+        shape = {"width": float(wide[0]), "height": height, "kind": kind} if wide else {}
         doorways.append(Doorway(id=len(doorways), rooms=tuple(sorted(pair)), center=(float(cx), float(cy)), axis=axis,
                                 **shape))
     return FloorPlan(rooms=tuple(built), doorways=tuple(doorways), cell_room=cell_room, height=height)

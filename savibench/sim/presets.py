@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from savibench.errors import unknown
 
-GENERATOR_VERSION = "g3"
+GENERATOR_VERSION = "g4"
 SPLIT_SIZES: dict[str, int] = {"train": 59, "val": 11, "test": 15}
 SPLIT_SEED_BASE: dict[str, int] = {"train": 0, "val": 100_000, "test": 200_000}  # disjoint seeds
 
@@ -28,7 +28,7 @@ class ScenePreset:
     corridors: int  # number of 2 m hallways carved through the home
     extra_door_probability: float  # chance that two adjacent rooms get a door beyond the spanning tree
     instance_scale: float  # multiplies the room priors' expected instance counts
-    open_plan_share: float = 0.8  # share of homes whose living, dining, kitchen and hallways share wide openings
+    open_plan_share: float = 0.8  # share of homes whose living, dining, kitchen and hallways are zones of one area
     image_size: int = 64
 
 

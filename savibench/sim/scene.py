@@ -26,7 +26,7 @@ from savibench.sim.placement import missing_required, obstacle_rects, place_obje
 from savibench.sim.presets import GENERATOR_VERSION, SPLIT_SIZES, check_split, get_preset, scene_seed
 from savibench.sim.render import make_intersector, ray_backend, render_views
 from savibench.sim.semantics import CATEGORY_INDEX
-from savibench.sim.types import HEADING_VECTORS, Doorway, Room, SceneObject
+from savibench.sim.types import HEADING_VECTORS, Doorway, Room, SceneObject, open_areas
 
 _MAX_ATTEMPTS = 20
 
@@ -66,6 +66,12 @@ class Scene:
     def num_nodes(self) -> int:
         """Number of navigation nodes."""
         return len(self.node_positions)
+
+    @property
+    def node_area(self) -> np.ndarray:
+        """(N,) the open area of each node's room (:func:`~savibench.sim.types.open_areas`): zones of one
+        open-plan area share one; any other room is its own."""
+        return open_areas(len(self.rooms), self.doorways)[self.node_room]
 
     @property
     def mesh(self) -> trimesh.Trimesh:

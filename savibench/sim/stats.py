@@ -4,7 +4,8 @@ The random walker is the paper's Random baseline with perfect stopping: uniform 
 TURN_LEFT and TURN_RIGHT, and it succeeds the first time it stands on a view point of the goal
 instance within 500 steps. Starts are episode-like: geodesic distance to the goal > 4 m and
 geodesic / Euclidean > 1.1 (:mod:`savibench.episodes`). From the same starts, :func:`openings_on_path` counts the
-doorways and wide openings a shortest path to the goal passes through.
+doorways and wide openings a shortest path to the goal passes through (walking from one zone of an open
+area into another crosses no opening).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from savibench.sim import navgrid
 from savibench.sim.scene import Scene
-from savibench.sim.types import WIDE_OPENING
+from savibench.sim.types import WIDE_OPENING, ZONE_BOUNDARY
 
 MAX_STEPS = 500
 
@@ -55,16 +56,17 @@ def openings_on_path(scene: Scene, goal_id: int, starts: np.ndarray) -> np.ndarr
     """Per start node, how many doorways and wide openings a shortest path to the goal's view points crosses.
 
     The path is the one scipy's Dijkstra search from the view points finds (ties broken by it); every
-    change of room along it passes through exactly one opening.
+    change of open area along it (:attr:`Scene.node_area`) passes through exactly one opening.
     """
     sources = list(scene.object(goal_id).view_points)
     _, previous, _ = dijkstra(navgrid.adjacency(scene.forward_table).tocsr(), directed=False, indices=sources,
                               unweighted=True, min_only=True, return_predecessors=True)
     node = np.asarray(starts, dtype=np.int64).copy()
+    area = scene.node_area
     crossed = np.zeros(len(node), dtype=np.int64)
     while (walking := previous[node] >= 0).any():
         step = np.where(walking, previous[node], node)
-        crossed += scene.node_room[step] != scene.node_room[node]
+        crossed += area[step] != area[node]
         node = step
     return crossed
 
@@ -84,6 +86,7 @@ def scene_statistics(scene: Scene, rng: np.random.Generator, goals: int = 20, wa
             crossed += openings_on_path(scene, int(goal_id), starts).tolist()
         shared.append(counts[scene.objects[goal_id].category] > 1)
     wide = sum(d.kind == WIDE_OPENING for d in scene.doorways)
+    zones = sum(d.kind == ZONE_BOUNDARY for d in scene.doorways)
     areas: dict[str, list[int]] = {}
     for room in scene.rooms:
         x0, y0, x1, y1 = room.bounds
@@ -94,8 +97,10 @@ def scene_statistics(scene: Scene, rng: np.random.Generator, goals: int = 20, wa
         "rooms": len(scene.rooms),
         "room_types": {t: len(a) for t, a in sorted(areas.items())},
         "room_areas": {t: a for t, a in sorted(areas.items())},
-        "doors": len(scene.doorways) - wide,
+        "doors": len(scene.doorways) - wide - zones,
         "wide_openings": wide,
+        "zone_boundaries": zones,
+        "areas": len(set(scene.node_area.tolist())),
         "openings_on_path": crossed,
         "objects": len(scene.objects),
         "categories": len(counts),

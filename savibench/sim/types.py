@@ -19,6 +19,7 @@ DOOR_WIDTH = 1.0  # m, one grid cell
 DOOR_HEIGHT = 2.1  # m
 DOOR = "door"  # a Doorway's kind: a 1 m doorway under a lintel
 WIDE_OPENING = "opening"  # a Doorway's kind: a 2-4 m opening between open-plan rooms, no leaf, no lintel
+ZONE_BOUNDARY = "zone"  # a Doorway's kind: no wall at all between two zones of one open-plan area
 
 
 def turn_left(heading: int) -> int:
@@ -60,14 +61,27 @@ class Room:
         return x0 <= x <= x1 and y0 <= y <= y1
 
 
+def open_areas(num_rooms: int, doorways: tuple[Doorway, ...] | list[Doorway]) -> np.ndarray:
+    """(num_rooms,) the open area of each room: rooms joined by zone boundaries share one (the smallest
+    room id among them); a room behind doors and wide openings only is an area of its own."""
+    area = np.arange(num_rooms)
+    for door in sorted((d for d in doorways if d.kind == ZONE_BOUNDARY), key=lambda d: d.id):
+        a, b = area[door.rooms[0]], area[door.rooms[1]]
+        area[area == max(a, b)] = min(a, b)
+    return area
+
+
 @dataclass(frozen=True)
 class Doorway:
     """An opening in the wall between two rooms: a 1 m doorway or a wide opening of whole cell edges.
 
     ``center`` is on the wall line; ``axis`` is 0 when the wall runs along x (a horizontal wall at
     y = center[1]) and 1 when it runs along y. The opening spans ``center ± width/2`` along the wall.
-    ``kind`` is :data:`DOOR` or :data:`WIDE_OPENING`; a wide opening is ``width`` cell edges wide (2-4 m)
-    and reaches the ceiling (``height`` is the room height), so the acoustics treat it as a wider portal.
+    ``kind`` is :data:`DOOR`, :data:`WIDE_OPENING` or :data:`ZONE_BOUNDARY`; a wide opening is ``width``
+    cell edges wide (2-4 m) and reaches the ceiling (``height`` is the room height), so the acoustics treat
+    it as a wider portal. A zone boundary spans the whole wall the two rooms share, floor to ceiling: the
+    rooms are typed zones of one open area (:func:`open_areas`), and the acoustics treat it as a portal
+    of that width.
     """
 
     id: int
