@@ -1,0 +1,252 @@
+"""The report's figures and diagnostics: Fig. 5 (success against silence), the goal descriptor's accuracy,
+and the per-goal x distractor success matrix, each beside the paper's figures.
+
+A section returns its markdown lines and the figures it needs; figures are drawn only when the report is
+written (``--check`` compares the markdown alone).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from savibench.leaderboard import entry_label
+from savibench.paper import DESCRIPTOR_ACCURACY, DISTRACTOR_MATRIX
+from savibench.report.navigation import METHODS, markdown_table
+from savibench.report.sources import NAVIGATION_TASKS, Sources, homes_of, is_current
+from savibench.sim.presets import GENERATOR_VERSION
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A PNG the report links to: its file name under ``figures/`` and how to draw it there."""
+
+    name: str
+    draw: Callable[[Path], Path]
+
+
+def _method_order(entry: dict) -> tuple[int, str]:
+    labels = [m.label for m in METHODS]
+    label = entry_label(entry)
+    return (labels.index(label) if label in labels else len(labels), label)
+
+
+def _silence_rows(sources: Sources, entries: list[dict]) -> list[list[str]]:
+    rows = []
+    for entry in entries:
+        records = sources.results(entry)["episodes"]
+        silent = [r for r in records if r["silence_ratio"] > 1.0]
+        late = sum(r["success"] for r in silent)
+        rows.append([entry_label(entry), f"{len(silent) / len(records):.1%}",
+                     f"{sum(r['success'] for r in records) / len(records):.1%}", f"{late / len(records):.1%}"])
+    return rows
+
+
+def silence_section(sources: Sources) -> tuple[list[str], list[Figure]]:
+    """Fig. 5 for every task: all agents' cumulative success against the silence ratio on one plot."""
+    from savibench.plots import plot_silence
+
+    lines = ["## Fig. 5: cumulative success against the silence ratio", "",
+             "A point (x, y) means a share y of *all* episodes succeeded and had a silence ratio (n* over the sound's "
+             "duration in steps) of at most x; right of x = 1 no agent can arrive while the goal still sounds. The "
+             "paper draws unheard sounds. The oracle is left out (it reaches every goal, so its curve is just the "
+             "distribution of the ratios and would flatten the others); entries made on older homes are not drawn.",
+             ""]
+    figures = []
+    for task in NAVIGATION_TASKS:
+        entries = sorted((e for e in sources.entries(task) if is_current(e) and e["agent"] != "oracle"),
+                         key=_method_order)
+        lines += [f"### {task.capitalize()}", ""]
+        if not entries:
+            lines += [f"No entry on homes {GENERATOR_VERSION} to draw.", ""]
+            continue
+        paths = [sources.results_path(e) for e in entries]
+        name = f"silence_{task}.png"
+        figures.append(Figure(name, lambda out, paths=paths: plot_silence(paths, out)))
+        lines += [f"![cumulative success against the silence ratio, {task}](figures/{name})", "",
+                  *markdown_table(("Entry", "episodes with ratio > 1", "Success", "successes with ratio > 1 "
+                                   "(share of all episodes)"), _silence_rows(sources, entries)), ""]
+    return lines, figures
+
+
+# --- goal descriptor ----------------------------------------------------------------------------
+_HOMES = re.compile(r"-(g\d+)(?:-|$)")
+
+
+def homes_from_path(path: str | Path) -> str:
+    """The homes' generator named in a run folder's name (``descriptor-category-g3-cpu-s0``), else 'not recorded'."""
+    found = [m.group(1) for part in Path(path).parts if (m := _HOMES.search(part))]
+    return found[-1] if found else "not recorded"
+
+
+def _best_epoch(metrics_file: Path) -> dict | None:
+    lines = [json.loads(line) for line in metrics_file.read_text().splitlines() if line.strip()]
+    if not lines:
+        return None
+    return next((r for r in lines if r["epoch"] == lines[-1]["best_epoch"]), lines[-1])
+
+
+def _offline_row(sources: Sources, run: Path, config: dict) -> list[str] | None:
+    best = _best_epoch(run / "metrics.jsonl") if (run / "metrics.jsonl").is_file() else None
+    if best is None:
+        return None
+    objective, baseline = config["objective"], config.get("baseline", {})
+    if objective == "location":
+        score = f"{best['val_error_m']:.2f} m"
+        against = f"{baseline['mean_error_m']:.2f} m (train mean)" if "mean_error_m" in baseline else "-"
+    else:
+        score = f"{best['val_accuracy']:.1%}"
+        against = f"{baseline['majority_accuracy']:.1%} (majority)" if "majority_accuracy" in baseline else "-"
+    train, val = config["config"]["train"], config["config"]["val"]
+    return [f"`{run.relative_to(sources.root).as_posix()}`", objective, homes_from_path(run),
+            f"{train['pairs']:,} / {val['pairs']:,}", f"{best['epoch']} of {config['config']['epochs']}", score,
+            against]
+
+
+def _offline_runs(sources: Sources) -> list[tuple[Path, dict]]:
+    runs = []
+    for path in sorted(sources.runs().rglob("run.json")):
+        config = json.loads(path.read_text())
+        if config.get("objective") in ("location", "category"):
+            runs.append((path.parent, config))
+    return runs
+
+
+def _bench_files(sources: Sources) -> list[tuple[Path, dict]]:
+    benches = []
+    for path in sorted(sources.runs().rglob("bench-*.json")):
+        result = json.loads(path.read_text())
+        if isinstance(result, dict) and {"per_step", "aggregated", "by_distance"} <= set(result):
+            benches.append((path, result))
+    return benches
+
+
+def _bench_rows(sources: Sources, path: Path, result: dict) -> list[list[str]]:
+    where = f"`{path.relative_to(sources.root).as_posix()}`"
+    walked = f"{result['task']} {result['split']}, {result['episodes']} episodes by {result['walker']}"
+    homes = homes_from_path(result["location_checkpoint"])
+    return [[where if kind == "per_step" else "", homes, walked if kind == "per_step" else "", label,
+             f"{result[kind]['steps']:,}", f"{result[kind]['location_error_m']:.2f}",
+             f"{result[kind]['baseline_error_m']:.2f}", f"{result[kind]['category_accuracy']:.1%}"]
+            for kind, label in (("per_step", "without (per sounding step)"), ("aggregated", "with f_λ"))]
+
+
+def _missing_bench(offline: list[tuple[Path, dict]], sources: Sources) -> str:
+    current = {c["objective"]: run for run, c in offline if homes_from_path(run) == GENERATOR_VERSION}
+    if set(current) != {"location", "category"}:
+        return (f"No `savibench bench descriptor` output made on homes {GENERATOR_VERSION} is committed, nor both "
+                f"predictors trained on them; train them with `savibench data train`, then run the command below.")
+    location, category = (current[k].relative_to(sources.root.parent).as_posix() for k in ("location", "category"))
+    folder = f"leaderboards/runs/descriptor-bench-{GENERATOR_VERSION}-cpu"
+    return (f"No `savibench bench descriptor` output made on homes {GENERATOR_VERSION} is committed. To add it, run "
+            f"`savibench bench descriptor --location {location}/best.pt --category {category}/best.pt --episodes 200 "
+            f"--json {folder}/bench-unheard-test.json --out {folder}/bench-unheard-test.png` and commit both files "
+            "(the folder's name carries the homes' version, which the JSON does not record).")
+
+
+def descriptor_section(sources: Sources) -> tuple[list[str], list[Figure]]:
+    """The descriptor's offline accuracy, its accuracy as an agent walks (with / without f_λ) and the figure."""
+    offline = _offline_runs(sources)
+    rows = [row for run, config in offline if (row := _offline_row(sources, run, config))]
+    lines = ["## Goal descriptor accuracy", "",
+             "Offline: the location and category predictors trained on `savibench data audio` pairs "
+             "(`savibench data train`), scored on the val split's pairs at their best epoch. The homes' version is "
+             "read from the run folder's name (the run files do not record it).", "",
+             *markdown_table(("Run", "Module", "Homes", "Train / val pairs", "Best epoch", "Val score", "Baseline"),
+                             rows), ""]
+    benches = _bench_files(sources)
+    lines += ["As an agent walks test episodes (`savibench bench descriptor`): location error and category "
+              "accuracy per sounding step (the paper's 'without aggregation') and of f_λ's estimate on every step "
+              "after the first sound ('with aggregation'), against a predictor of the train pairs' mean offset. "
+              f"*Paper* rows: {DESCRIPTOR_ACCURACY.source}.", ""]
+    table = [row for path, result in benches for row in _bench_rows(sources, path, result)]
+    table += [["*paper*", "Matterport3D", "", f"*{name}*", "", f"*{values[0]:.1f}*", "", f"*{values[1]:.1f} %*"]
+              for name, values in DESCRIPTOR_ACCURACY.rows.items()]
+    lines += [*markdown_table(("Measured by", "Homes", "Walked", "Aggregation", "Steps", "Location error (m)",
+                               "Train-mean baseline (m)", "Category accuracy"), table), ""]
+    if not any(homes_from_path(result["location_checkpoint"]) == GENERATOR_VERSION for _, result in benches):
+        lines += [_missing_bench(offline, sources), ""]
+    figures = []
+    for path, result in benches:
+        name = f"descriptor_{homes_from_path(result['location_checkpoint'])}_{result['task']}_{result['split']}.png"
+        figures.append(Figure(name, lambda out, result=result: _plot_descriptor(result, out)))
+        lines += [f"![goal descriptor against distance, {path.relative_to(sources.root).as_posix()}](figures/{name})",
+                  ""]
+    return lines, figures
+
+
+def _plot_descriptor(result: dict, out: Path) -> Path:
+    from savibench.bench.descriptor import plot_descriptor
+
+    return plot_descriptor(result, out)
+
+
+# --- per-goal x distractor matrix -------------------------------------------------------------
+def _paper_matrix() -> list[str]:
+    rows = [[goal, *(f"{v:.2f}" for v in values)] for goal, values in DISTRACTOR_MATRIX.rows.items()]
+    return [f"*Paper* ({DISTRACTOR_MATRIX.source}; SAVi):", "",
+            *markdown_table(("Goal", *DISTRACTOR_MATRIX.columns), rows), ""]
+
+
+PAPER_GOALS = {"Chair": "chair", "Cabinet": "cabinet", "Counter": "counter", "Sink": "sink", "TV": "tv_monitor"}
+
+
+def _paper_goals(categories: list[str], types: list[str], table: np.ndarray) -> list[str]:
+    """Our rows for the paper's five goals: mean success over the distractor types and the hardest type."""
+    rows = []
+    for paper_name, category in PAPER_GOALS.items():
+        if category not in categories:
+            rows.append([paper_name, "no episodes", "", ""])
+            continue
+        values = table[categories.index(category)]
+        hardest = int(np.nanargmin(values))
+        rows.append([paper_name, f"{np.nanmean(values):.2f}", f"{types[hardest]} ({values[hardest]:.2f})",
+                     f"{int(np.isfinite(values).sum())}"])
+    return markdown_table(("Goal", "mean over distractor types", "hardest type", "types"), rows)
+
+
+def _plot_matrix(title: str, categories: list[str], types: list[str], table: np.ndarray, out: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    from savibench.figures import save_figure
+
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * len(types) + 3), max(4.0, 0.35 * len(categories) + 2)), dpi=150)
+    image = ax.imshow(np.ma.masked_invalid(table), cmap="viridis", vmin=0.0, vmax=1.0, aspect="auto")
+    ax.set_xticks(range(len(types)), types, rotation=60, ha="right", fontsize=7)
+    ax.set_yticks(range(len(categories)), [c.replace("_", " ") for c in categories], fontsize=7)
+    for (row, column), value in np.ndenumerate(table):
+        if np.isfinite(value):
+            ax.text(column, row, f"{value:.2f}", ha="center", va="center", fontsize=5,
+                    color="white" if value < 0.5 else "black")
+    ax.set_xlabel("distractor sound")
+    ax.set_ylabel("goal category")
+    ax.set_title(title, fontsize=9)
+    fig.colorbar(image, ax=ax, label="success rate")
+    return save_figure(fig, out)
+
+
+def matrix_section(sources: Sources) -> tuple[list[str], list[Figure]]:
+    """The ``matrix`` task's success per goal category x distractor type as heatmaps, beside the paper's table."""
+    from savibench.matrix import success_matrix
+
+    lines = ["## Success per goal category and distractor type", ""]
+    entries = [e for e in sources.entries("matrix") if is_current(e)]
+    if not entries:
+        lines += [f"Missing: no entry of the `matrix` task on homes {GENERATOR_VERSION} (`leaderboards/matrix.json`). "
+                  "Make one with `savibench eval --task matrix --agent AGENT` and `savibench leaderboard submit` "
+                  "its results file.", ""]
+    figures = []
+    for entry in sorted(entries, key=_method_order):
+        results = sources.results(entry)
+        categories, types, table = success_matrix(results)
+        name = f"matrix_{entry_label(entry)}.png"
+        title = (f"{entry_label(entry)} {entry['agent_version']}: success per goal x distractor "
+                 f"({len(results['episodes'])} episodes, homes {homes_of(entry)})")
+        figures.append(Figure(name, lambda out, args=(title, categories, types, table): _plot_matrix(*args, out)))
+        lines += [f"![{title}](figures/{name})", "", *_paper_goals(categories, types, table), ""]
+    return lines + _paper_matrix(), figures

@@ -1,0 +1,124 @@
+"""What the report reads: the committed leaderboards, the results files behind their entries, and whether
+each of those files replays.
+
+An entry made on the current homes (:data:`savibench.sim.presets.GENERATOR_VERSION`) is used only if its
+results file replays in this simulator (:func:`savibench.leaderboard.replay`); one that does not refuses the
+whole report. A pass is remembered in the cache, keyed by the file's SHA-256 and the generator version,
+so a second report reads it in seconds. Entries made on older homes cannot be replayed here (their scenes
+are not the current ones): they were replayed on admission, and the report lists them apart, flagged.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from savibench.errors import SavibenchError
+from savibench.leaderboard import entry_label, load_board, replay
+from savibench.results import load_results
+from savibench.sim.acoustics import ACOUSTICS_VERSION
+from savibench.sim.cache import atomic_write_bytes, cache_dir
+from savibench.sim.presets import GENERATOR_VERSION
+
+NAVIGATION_TASKS = ("heard", "unheard", "distractor")
+DEFAULT_ACOUSTICS = "a1"
+"""Acoustics version of an entry or results file that does not record one (every entry before it was added)."""
+
+
+def homes_of(entry: dict) -> str:
+    """The homes' generator version an entry was made on ('not recorded' when absent)."""
+    return entry.get("generator_version") or "not recorded"
+
+
+def acoustics_of(entry: dict) -> str:
+    """The acoustics version an entry was made with; entries from before the field existed used 'a1'."""
+    return entry.get("acoustics_version") or DEFAULT_ACOUSTICS
+
+
+def entry_ablation(entry: dict) -> str | None:
+    """The SAVi ablation an entry evaluates (its ``ablation`` field or its budget's ``training_ablation``)."""
+    return entry.get("ablation") or (entry.get("budget") or {}).get("training_ablation")
+
+
+def is_current(entry: dict) -> bool:
+    """Made on the current homes: comparable with everything else made on them."""
+    return entry.get("generator_version") == GENERATOR_VERSION
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _verdict_path(digest: str) -> Path:
+    return cache_dir() / "replay-verdicts" / GENERATOR_VERSION / f"{digest}.json"
+
+
+def check_replays(path: Path) -> None:
+    """Refuse (one line) a results file whose replay disagrees with it; a pass is cached by content hash."""
+    digest = _sha256(path)
+    if _verdict_path(digest).is_file():
+        return
+    mismatches = replay(load_results(path))
+    if mismatches:
+        raise SavibenchError(f"{path}: replay disagrees with the file in {len(mismatches)} place"
+                             f"{'s' if len(mismatches) != 1 else ''}, first {mismatches[0]}; the report uses only "
+                             "results files that replay (restore the file from version control or remove its entry).")
+    atomic_write_bytes(_verdict_path(digest), json.dumps({"results": path.name, "replayed": True}).encode())
+
+
+@dataclass
+class Sources:
+    """The leaderboards under ``root`` and the results files behind their entries (loaded once each)."""
+
+    root: Path
+    replay: bool = True
+    """Replay every current-homes results file the report uses (False: trust the entries, replayed on
+    admission)."""
+    boards: dict[str, dict] = field(default_factory=dict)
+    _results: dict[str, dict] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.root = Path(self.root)
+        if not self.root.is_dir():
+            raise SavibenchError(f"leaderboard folder {self.root} does not exist; point --root at a checkout's "
+                                 "leaderboards/.")
+        self.boards = {task: load_board(task, self.root) for task in (*NAVIGATION_TASKS, "matrix")}
+
+    def entries(self, task: str) -> list[dict]:
+        """The entries of ``task``'s board, in board order."""
+        return self.boards[task]["entries"]
+
+    def find(self, task: str, label: str, ablation: str | None = None) -> list[dict]:
+        """Entries of ``task`` labelled ``label`` (agent, '+perfect-stopping' if used) evaluating ``ablation``
+        (None: the agent itself); an ablation may also be an agent named ``label-ablation``."""
+        named = f"{label}-{ablation}" if ablation else None
+        return [e for e in self.entries(task)
+                if (entry_label(e) == label and entry_ablation(e) == ablation) or entry_label(e) == named]
+
+    def results_path(self, entry: dict) -> Path:
+        """Where the entry's results file lives."""
+        return self.root / entry["results"]
+
+    def results(self, entry: dict) -> dict:
+        """The results file behind ``entry``; replayed first when it was made on the current homes."""
+        key = entry["results"]
+        if key not in self._results:
+            path = self.results_path(entry)
+            if not path.is_file():
+                raise SavibenchError(f"{path} (results of the {entry_label(entry)} entry on {entry['task']}) is "
+                                     "missing; restore it from version control.")
+            if self.replay and is_current(entry):
+                check_replays(path)
+            self._results[key] = load_results(path)
+        return self._results[key]
+
+    def runs(self) -> Path:
+        """The folder of committed training and diagnostic runs."""
+        return self.root / "runs"
+
+
+def current_versions() -> str:
+    """'homes g3, acoustics a1': what this simulator builds."""
+    return f"homes {GENERATOR_VERSION}, acoustics {ACOUSTICS_VERSION}"
