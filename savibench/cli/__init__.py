@@ -11,6 +11,7 @@ from rich.console import Console
 from savibench import __version__
 from savibench.cli import bench, catalog, data, leaderboard, plot, scenes, sounds
 from savibench.cli.evaluate import eval_command
+from savibench.cli.report import report_command
 from savibench.cli.train import train_command
 from savibench.errors import SavibenchError
 
@@ -31,6 +32,7 @@ app.command("eval")(eval_command)
 app.command("train")(train_command)
 app.add_typer(leaderboard.app, name="leaderboard")
 app.add_typer(plot.app, name="plot")
+app.command("report")(report_command)
 app.add_typer(bench.app, name="bench")
 
 err = Console(stderr=True)

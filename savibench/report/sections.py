@@ -175,8 +175,10 @@ def descriptor_section(sources: Sources) -> tuple[list[str], list[Figure]]:
     for path, result in benches:
         name = f"descriptor_{homes_from_path(result['location_checkpoint'])}_{result['task']}_{result['split']}.png"
         figures.append(Figure(name, lambda out, result=result: _plot_descriptor(result, out)))
-        lines += [f"![goal descriptor against distance, {path.relative_to(sources.root).as_posix()}](figures/{name})",
-                  ""]
+        where = path.relative_to(sources.root).as_posix()
+        lines += [f"![goal descriptor against distance, {where}](figures/{name})", "",
+                  f"*Location error and category accuracy against the geodesic distance to the goal, homes "
+                  f"{homes_from_path(result['location_checkpoint'])}, from `{where}`.*", ""]
     return lines, figures
 
 
