@@ -1,0 +1,107 @@
+"""savibench report: the committed REPORT.md is what the command writes, a file that fails replay is refused,
+entries from older homes are kept apart, and the paper's claims get the verdict their interval gives."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from test_leaderboard import scripted_results, small_task_runtime
+from typer.testing import CliRunner
+
+from savibench import leaderboard as boards
+from savibench.cli import app
+from savibench.errors import SavibenchError
+from savibench.metrics import PairedDifference
+from savibench.paper import TABLE1_UNHEARD
+from savibench.report import build_report, write_report
+from savibench.report.claims import HELD, NOT_HELD, NOT_RESOLVED, verdict
+from savibench.results import save_results
+
+LEADERBOARDS = Path(__file__).resolve().parents[1] / "leaderboards"
+
+
+def test_the_committed_report_is_what_savibench_report_writes():
+    # fails as soon as a board, results file, run or findings.md changes without `savibench report` being re-run
+    # (checked by editing one cell of the committed REPORT.md); replay is left out here: it takes a minute
+    expected = (LEADERBOARDS / "REPORT.md").read_text()
+    assert build_report(LEADERBOARDS, replay=False).markdown == expected
+    findings = (LEADERBOARDS / "findings.md").read_text().rstrip("\n")
+    assert findings in expected and expected.index(findings) > expected.index("## The paper's claims")
+
+
+@pytest.fixture(scope="module")
+def small_results() -> dict:
+    """A 2-episode results file of a scripted agent (replays in a second)."""
+    return scripted_results(small_task_runtime())
+
+
+def _board(tmp_path: Path, results: dict, agent: str = "scripted") -> Path:
+    """A leaderboard folder holding ``results`` as the entry of ``agent`` on unheard."""
+    path, root = tmp_path / "results.json", tmp_path / "boards"
+    save_results(path, {**results, "agent": {**results["agent"], "name": agent}})
+    boards.submit(path, root, verify=False)
+    return root
+
+
+def _tamper_stored_file(root: Path) -> None:
+    stored = root / json.loads((root / "unheard.json").read_text())["entries"][0]["results"]
+    results = json.loads(stored.read_text())
+    results["episodes"][0]["dtg"] += 0.5
+    stored.write_text(json.dumps(results))
+
+
+def test_a_results_file_that_fails_replay_refuses_the_report(tmp_path, small_results):
+    root = _board(tmp_path, small_results)
+    write_report(root)  # the clean file replays
+    assert "| unheard | scripted 1.0 |" in (root / "REPORT.md").read_text()
+    (root / "REPORT.md").unlink()
+    _tamper_stored_file(root)  # without the replay gate the report would be written from it
+    refused = r"replay disagrees with the file in \d+ places?, first .*dtg stored"
+    with pytest.raises(SavibenchError, match=refused) as caught:
+        write_report(root)
+    assert "\n" not in str(caught.value)
+    assert not (root / "REPORT.md").exists()
+
+
+def test_check_exits_1_on_a_stale_report_and_writes_nothing(tmp_path, small_results):
+    root = _board(tmp_path, small_results)
+    runner = CliRunner()
+    assert runner.invoke(app, ["report", "--root", str(root)]).exit_code == 0
+    assert (root / "figures" / "silence_unheard.png").is_file()
+    assert runner.invoke(app, ["report", "--root", str(root), "--check"]).exit_code == 0
+    (root / "REPORT.md").write_text((root / "REPORT.md").read_text() + "edited\n")
+    stale = runner.invoke(app, ["report", "--root", str(root), "--check"])
+    assert stale.exit_code == 1 and "stale" in stale.output
+    assert (root / "REPORT.md").read_text().endswith("edited\n")
+
+
+def _unheard_table(markdown: str) -> str:
+    start = markdown.index("### Unheard sounds")
+    return markdown[start:markdown.index("## Table 2", start)]
+
+
+def test_a_paper_agent_sits_beside_the_papers_row_and_older_homes_are_kept_apart(tmp_path, small_results):
+    root = _board(tmp_path, small_results, agent="chen")
+    success = boards.format_metric("success", small_results["aggregate"]["success"])
+    paper = "| *paper* | " + " | ".join(f"*{v:.1f}*" for v in TABLE1_UNHEARD.rows["Chen et al."])
+    table = _unheard_table(build_report(root).markdown)
+    assert f"| Chen et al. (AV-Nav) | chen 1.0 | {success} |" in table
+    assert table.index(paper) > table.index("| Chen et al. (AV-Nav) |")
+    assert "| SAVi | not yet |" in table
+    board = json.loads((root / "unheard.json").read_text())
+    board["entries"][0]["generator_version"] = "g1"
+    (root / "unheard.json").write_text(json.dumps(board))
+    markdown = build_report(root).markdown
+    assert "| Chen et al. (AV-Nav) | not yet (an entry made on homes g1 is listed apart) |" in _unheard_table(markdown)
+    older = markdown[markdown.index("## Entries made on older homes"):markdown.index("## The paper's claims")]
+    assert f"| unheard | chen 1.0 | {success} |" in older and "cpu, g1, a1" in older
+
+
+@pytest.mark.parametrize(("low", "high", "expected"), [(0.01, 0.2, HELD), (-0.2, -0.01, NOT_HELD),
+                                                       (-0.05, 0.1, NOT_RESOLVED), (0.0, 0.1, NOT_RESOLVED)])
+def test_a_claim_is_held_only_when_its_interval_excludes_zero(low, high, expected):
+    difference = PairedDifference(mean=(low + high) / 2, ci_low=low, ci_high=high, n_episodes=10, n_scenes=2,
+                                  excludes_zero=low > 0 or high < 0)
+    assert verdict(difference) == expected
