@@ -24,6 +24,7 @@ from pathlib import Path
 
 from savibench.report.claims import claims_section
 from savibench.report.navigation import older_entries, other_entries, table1, table2, table3
+from savibench.report.runs import runs_section
 from savibench.report.sections import Figure, descriptor_section, matrix_section, silence_section
 from savibench.report.sources import Sources, current_versions
 from savibench.sim.cache import atomic_write_bytes
@@ -69,7 +70,7 @@ def build_report(root: Path, replay: bool = True) -> Report:
     sources = Sources(Path(root), replay=replay)
     lines = _intro(sources)
     lines += table1(sources) + table2(sources) + table3(sources) + older_entries(sources) + other_entries(sources)
-    lines += claims_section(sources)
+    lines += claims_section(sources) + runs_section(sources)
     figures: list[Figure] = []
     for section in (silence_section, descriptor_section, matrix_section):
         section_lines, section_figures = section(sources)

@@ -103,16 +103,27 @@ class Sources:
 
     def results(self, entry: dict) -> dict:
         """The results file behind ``entry``; replayed first when it was made on the current homes."""
-        key = entry["results"]
+        path = self.results_path(entry)
+        if not path.is_file():
+            raise SavibenchError(f"{path} (results of the {entry_label(entry)} entry on {entry['task']}) is "
+                                 "missing; restore it from version control.")
+        return self.load(path, is_current(entry))
+
+    def load(self, path: Path, current: bool) -> dict:
+        """The results file at ``path`` (loaded once); replayed first when ``current`` (made on the current homes)."""
+        key = Path(path).as_posix()
         if key not in self._results:
-            path = self.results_path(entry)
-            if not path.is_file():
-                raise SavibenchError(f"{path} (results of the {entry_label(entry)} entry on {entry['task']}) is "
-                                     "missing; restore it from version control.")
-            if self.replay and is_current(entry):
-                check_replays(path)
-            self._results[key] = load_results(path)
+            if self.replay and current:
+                check_replays(Path(path))
+            self._results[key] = load_results(Path(path))
         return self._results[key]
+
+    def run_results(self, path: Path) -> dict:
+        """A results file committed under ``runs/``; replayed first when it was made on the current homes."""
+        results = self.load(path, current=False)
+        if self.replay and results["simulator"].get("generator_version") == GENERATOR_VERSION:
+            check_replays(Path(path))
+        return results
 
     def runs(self) -> Path:
         """The folder of committed training and diagnostic runs."""
