@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from test_leaderboard import scripted_results, small_task_runtime
 from typer.testing import CliRunner
@@ -105,3 +106,19 @@ def test_a_claim_is_held_only_when_its_interval_excludes_zero(low, high, expecte
     difference = PairedDifference(mean=(low + high) / 2, ci_low=low, ci_high=high, n_episodes=10, n_scenes=2,
                                   excludes_zero=low > 0 or high < 0)
     assert verdict(difference) == expected
+
+
+def test_a_matrix_entry_becomes_a_heatmap_beside_the_papers_five_goals(tmp_path, small_results, monkeypatch):
+    root = _board(tmp_path, small_results)
+    assert "Missing: no entry of the `matrix` task" in build_report(root).markdown
+    board = json.loads((root / "unheard.json").read_text())
+    (root / "matrix.json").write_text(json.dumps({"task": "matrix", "entries": [{**board["entries"][0],
+                                                                                  "task": "matrix"}]}))
+    table = np.array([[0.5, 0.1], [np.nan, 0.0]])
+    matrix = (["chair", "sink"], ["beeps", "horn"], table)
+    monkeypatch.setattr("savibench.matrix.success_matrix", lambda results: matrix)
+    write_report(root)
+    markdown = (root / "REPORT.md").read_text()
+    assert "(figures/matrix_scripted.png)" in markdown and (root / "figures" / "matrix_scripted.png").is_file()
+    assert "| Chair | 0.30 | horn (0.10) | 2 |" in markdown and "| Sink | 0.00 | horn (0.00) | 1 |" in markdown
+    assert "| Cabinet | no episodes |" in markdown and "| Counter | 0.28 | 0.47 | 0.34 | 0.25 | 0.41 |" in markdown
