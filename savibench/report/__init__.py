@@ -19,6 +19,7 @@ Example::
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -68,7 +69,8 @@ def _findings(sources: Sources) -> list[str]:
 def build_report(root: Path, replay: bool = True) -> Report:
     """The report of the leaderboard folder ``root``; refuses (one line) a results file that fails replay."""
     sources = Sources(Path(root), replay=replay)
-    lines = _intro(sources)
+    intro = _intro(sources)
+    lines = list(intro)
     lines += table1(sources) + table2(sources) + table3(sources) + older_entries(sources) + other_entries(sources)
     lines += claims_section(sources) + runs_section(sources)
     figures: list[Figure] = []
@@ -77,7 +79,14 @@ def build_report(root: Path, replay: bool = True) -> Report:
         lines += section_lines
         figures += section_figures
     lines += _findings(sources)
+    lines[len(intro):len(intro)] = _contents(lines)
     return Report("\n".join(lines).rstrip("\n") + "\n", tuple(figures))
+
+
+def _contents(lines: list[str]) -> list[str]:
+    """Links to the report's sections (GitHub's heading anchors)."""
+    headings = [line[3:] for line in lines if line.startswith("## ")]
+    return [*(f"- [{h}](#{re.sub(r'[^a-z0-9 _-]', '', h.lower()).replace(' ', '-')})" for h in headings), ""]
 
 
 def write_report(root: Path, out: Path | None = None, replay: bool = True) -> Path:

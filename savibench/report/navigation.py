@@ -141,8 +141,9 @@ def _caption(sources: Sources, task: str, methods: tuple[Method, ...], paper: Pa
     entries = [e for m in methods if (e := current_entry(sources, task, m)) is not None]
     episodes = sorted({e["num_episodes"] for e in entries})
     presets = sorted({sources.results(e)["preset"] for e in entries})
+    acoustics = sorted({acoustics_of(e) for e in entries})
     ours = (f"{', '.join(map(str, episodes))} test episodes of task `{task}` (`tasks/{task}.toml`), "
-            f"{', '.join(presets)} preset, homes {GENERATOR_VERSION}" if entries
+            f"{', '.join(presets)} preset, homes {GENERATOR_VERSION}, acoustics {', '.join(acoustics)}" if entries
             else f"no entry of task `{task}` on homes {GENERATOR_VERSION} yet")
     return [f"Ours: {ours}. Success, SPL, SNA and SWS in %, DTG in metres: mean [95 % interval, bootstrap clustered "
             "by scene]. Budget: env steps of training (both stages for two-stage agents) or offline pairs, as the "
