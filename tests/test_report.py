@@ -122,3 +122,17 @@ def test_a_matrix_entry_becomes_a_heatmap_beside_the_papers_five_goals(tmp_path,
     assert "(figures/matrix_scripted.png)" in markdown and (root / "figures" / "matrix_scripted.png").is_file()
     assert "| Chair | 0.30 | horn (0.10) | 2 |" in markdown and "| Sink | 0.00 | horn (0.00) | 1 |" in markdown
     assert "| Cabinet | no episodes |" in markdown and "| Counter | 0.28 | 0.47 | 0.34 | 0.25 | 0.41 |" in markdown
+
+
+def test_a_second_report_reads_replay_verdicts_from_the_cache(tmp_path, small_results, monkeypatch):
+    root = _board(tmp_path, small_results)
+    write_report(root)
+
+    def no_second_replay(results, runtime=None, num_envs=16):
+        raise AssertionError("replayed again although the file's verdict is cached")
+
+    monkeypatch.setattr("savibench.report.sources.replay", no_second_replay)
+    write_report(root)
+    _tamper_stored_file(root)  # another content hash: the cached verdict does not cover it
+    with pytest.raises(AssertionError, match="replayed again"):
+        write_report(root)

@@ -160,7 +160,9 @@ def navigation_table(sources: Sources, task: str, methods: tuple[Method, ...], p
 
 def table1(sources: Sources) -> list[str]:
     """Table 1: heard and unheard sounds."""
-    lines = ["## Table 1: heard and unheard sounds", ""]
+    lines = ["## Table 1: heard and unheard sounds", "",
+             "The paper's Random row is shown as printed, though its SPL (3.5) exceeds its Success (1.4), which SPL "
+             "cannot do (SPL counts successes only, each weighted by at most 1).", ""]
     for task in ("heard", "unheard"):
         lines += [f"### {task.capitalize()} sounds", "", *navigation_table(sources, task, METHODS, PAPER_TABLES[task])]
     return lines
