@@ -139,12 +139,17 @@ def _cells(outcome: PairedDifference | str) -> list[str]:
 
 def claims_section(sources: Sources) -> list[str]:
     """The claims table and what its verdicts mean."""
-    rows = [[claim.text, METRIC_LABELS[claim.metric], claim.paper, *_cells(difference(sources, claim))]
-            for claim in paper_claims()]
+    claims = paper_claims()
+    outcomes = [difference(sources, claim) for claim in claims]
+    rows = [[claim.text, METRIC_LABELS[claim.metric], claim.paper, *_cells(outcome)]
+            for claim, outcome in zip(claims, outcomes, strict=True)]
+    verdicts = [verdict(o) for o in outcomes if not isinstance(o, str)]
+    tally = ", ".join(f"{verdicts.count(v)} {v}" for v in (HELD, NOT_HELD, NOT_RESOLVED))
     return ["## The paper's claims, as paired differences", "",
             "Each claim is that A scores higher than B. Ours: the mean per-episode difference A − B in points with "
             "its 95 % interval (bootstrap clustered by scene) over the episodes both ran, from "
             "`savibench leaderboard compare`; heard against unheard pairs the same episodes across the two tasks. "
             f"**{HELD}**: the interval lies above 0; **{NOT_HELD}**: below 0; **{NOT_RESOLVED}**: it includes 0. "
             "Only entries made on the current homes are compared.", "",
+            f"Checked so far: {len(verdicts)} of {len(claims)} claims ({tally}); the others wait for entries.", "",
             *markdown_table(("Claim", "Metric", "Paper (A vs B)", "Ours: A − B [95 %]", "Verdict"), rows), ""]
