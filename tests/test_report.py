@@ -136,3 +136,18 @@ def test_a_second_report_reads_replay_verdicts_from_the_cache(tmp_path, small_re
     _tamper_stored_file(root)  # another content hash: the cached verdict does not cover it
     with pytest.raises(AssertionError, match="replayed again"):
         write_report(root)
+
+
+def test_claims_between_entries_that_ran_other_episodes_are_not_comparable(tmp_path, small_results):
+    root = _board(tmp_path, small_results, agent="savi")
+    board = json.loads((root / "unheard.json").read_text())
+    other = {**small_results, "agent": {**small_results["agent"], "name": "chen"},
+             "dataset": {**small_results["dataset"], "num_task_episodes": 3, "episodes_hash": "another"}}
+    save_results(root / "results" / "unheard" / "chen-other.json", other)
+    board["entries"].append({**board["entries"][0], "agent": "chen", "results": "results/unheard/chen-other.json"})
+    (root / "unheard.json").write_text(json.dumps(board))
+    rows = build_report(root, replay=False).markdown.splitlines()
+    against_chen = next(line for line in rows if line.startswith("| SAVi above Chen et al. (AV-Nav) (unheard) |"))
+    assert "not comparable (the two entries ran different episodes" in against_chen
+    against_random = next(line for line in rows if line.startswith("| SAVi above Random + perfect stopping (unheard)"))
+    assert "not yet (no entry: random+perfect-stopping on unheard)" in against_random

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from savibench.errors import SavibenchError
 from savibench.leaderboard import METRIC_LABELS, compare
 from savibench.metrics import METRICS, PairedDifference, paired_difference
 from savibench.paper import (
@@ -122,12 +123,17 @@ def difference(sources: Sources, claim: Claim) -> PairedDifference | str:
     if missing:
         return "not yet (no entry: " + ", ".join(missing) + ")"
     results_a, results_b = (sources.results(e) for e in entries)
-    if claim.task_a == claim.task_b:
-        return compare(claim.task_a, str(sources.results_path(entries[0])), str(sources.results_path(entries[1])),
-                       sources.root, claim.metric)
-    if results_a["dataset"].get("episodes_hash") != results_b["dataset"].get("episodes_hash"):
-        return f"not comparable ({claim.task_a} and {claim.task_b} entries ran different episodes)"
-    return _across_tasks(results_a, results_b, claim.metric)
+    unpaired = (f"not comparable (the two entries ran different episodes: {results_a['dataset'].get('episodes_hash')}"
+                f" vs {results_b['dataset'].get('episodes_hash')})")
+    try:
+        if claim.task_a == claim.task_b:
+            return compare(claim.task_a, str(sources.results_path(entries[0])),
+                           str(sources.results_path(entries[1])), sources.root, claim.metric)
+        if results_a["dataset"].get("episodes_hash") != results_b["dataset"].get("episodes_hash"):
+            return unpaired
+        return _across_tasks(results_a, results_b, claim.metric)
+    except SavibenchError:  # compare refuses entries whose episode ids do not pair up
+        return unpaired
 
 
 def _cells(outcome: PairedDifference | str) -> list[str]:
