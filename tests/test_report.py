@@ -110,7 +110,7 @@ def test_a_claim_is_held_only_when_its_interval_excludes_zero(low, high, expecte
 
 def test_a_matrix_entry_becomes_a_heatmap_beside_the_papers_five_goals(tmp_path, small_results, monkeypatch):
     root = _board(tmp_path, small_results)
-    assert "Missing: no entry of the `matrix` task" in build_report(root).markdown
+    assert "Missing: no results file of the `matrix` task" in build_report(root).markdown
     board = json.loads((root / "unheard.json").read_text())
     (root / "matrix.json").write_text(json.dumps({"task": "matrix", "entries": [{**board["entries"][0],
                                                                                   "task": "matrix"}]}))

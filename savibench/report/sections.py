@@ -18,7 +18,7 @@ import numpy as np
 from savibench.leaderboard import entry_label
 from savibench.paper import DESCRIPTOR_ACCURACY, DISTRACTOR_MATRIX
 from savibench.report.navigation import METHODS, markdown_table
-from savibench.report.sources import NAVIGATION_TASKS, Sources, homes_of, is_current
+from savibench.report.sources import NAVIGATION_TASKS, Sources, is_current
 from savibench.sim.presets import GENERATOR_VERSION
 
 
@@ -232,23 +232,37 @@ def _plot_matrix(title: str, categories: list[str], types: list[str], table: np.
     return save_figure(fig, out)
 
 
+def _matrix_results(sources: Sources) -> list[tuple[str, str, dict]]:
+    """(figure stem, where it comes from, results) of every current-homes ``matrix`` results file: the board's
+    entries, then any committed under ``runs/``."""
+    found = [(entry_label(e), f"entry {entry_label(e)} {e['agent_version']}", sources.results(e))
+             for e in sorted(sources.entries("matrix"), key=_method_order) if is_current(e)]
+    paths = sorted(sources.runs().rglob("results*.json")) if sources.runs().is_dir() else []
+    for path in paths:
+        results = sources.run_results(path)
+        if results["task"] == "matrix" and results["simulator"].get("generator_version") == GENERATOR_VERSION:
+            where = path.relative_to(sources.root).as_posix()
+            found.append((where.removesuffix(".json").replace("/", "_"), f"`{where}`", results))
+    return found
+
+
 def matrix_section(sources: Sources) -> tuple[list[str], list[Figure]]:
     """The ``matrix`` task's success per goal category x distractor type as heatmaps, beside the paper's table."""
     from savibench.matrix import success_matrix
 
     lines = ["## Success per goal category and distractor type", ""]
-    entries = [e for e in sources.entries("matrix") if is_current(e)]
-    if not entries:
-        lines += [f"Missing: no entry of the `matrix` task on homes {GENERATOR_VERSION} (`leaderboards/matrix.json`). "
-                  "Make one with `savibench eval --task matrix --agent AGENT` and `savibench leaderboard submit` "
-                  "its results file.", ""]
+    found = _matrix_results(sources)
+    if not found:
+        lines += [f"Missing: no results file of the `matrix` task made on homes {GENERATOR_VERSION} is committed (no "
+                  "entry in `leaderboards/matrix.json`, none under `runs/`). Make one with `savibench eval --task "
+                  "matrix --agent AGENT` and `savibench leaderboard submit` it.", ""]
     figures = []
-    for entry in sorted(entries, key=_method_order):
-        results = sources.results(entry)
+    for stem, where, results in found:
         categories, types, table = success_matrix(results)
-        name = f"matrix_{entry_label(entry)}.png"
-        title = (f"{entry_label(entry)} {entry['agent_version']}: success per goal x distractor "
-                 f"({len(results['episodes'])} episodes, homes {homes_of(entry)})")
+        name = f"matrix_{stem}.png"
+        title = (f"{results['agent']['name']} {results['agent']['version']}: success per goal x distractor "
+                 f"({len(results['episodes'])} episodes, homes {GENERATOR_VERSION})")
         figures.append(Figure(name, lambda out, args=(title, categories, types, table): _plot_matrix(*args, out)))
-        lines += [f"![{title}](figures/{name})", "", *_paper_goals(categories, types, table), ""]
+        lines += [f"![{title}](figures/{name})", "", f"*From {where}.* Our rows for the paper's five goals:", "",
+                  *_paper_goals(categories, types, table), ""]
     return lines + _paper_matrix(), figures
