@@ -210,13 +210,16 @@ def _checkpoint(entry: PlanEntry, run: Path) -> str | None:
     return str(run / "checkpoint.pt") if _learns(entry.agent) else None
 
 
-def plan_steps(plan: Plan, agents: tuple[str, ...] = (), tasks: tuple[str, ...] = ()) -> list[Step]:
-    """Every command of ``plan`` in order (only those of ``agents`` and ``tasks`` when given)."""
+def plan_steps(plan: Plan, agents: tuple[str, ...] = (), tasks: tuple[str, ...] = (),
+               seeds: tuple[int, ...] = ()) -> list[Step]:
+    """Every command of ``plan`` in order (only those of ``agents``, ``tasks`` and ``seeds`` when given)."""
     steps = []
     for entry in plan.entries:
         if agents and entry.agent not in agents:
             continue
         for n, seed in enumerate(entry.seeds):
+            if seeds and seed not in seeds:
+                continue
             run = run_folder(plan, entry, seed)
             chosen = [t for t in entry.tasks if not tasks or t in tasks]
             train = _train_step(plan, entry, seed, run) if chosen else None

@@ -57,6 +57,8 @@ def test_a_learner_trains_on_the_budget_then_resumes_and_only_its_first_seed_is_
     assert first[:4] == ("savibench", "train", "--agent", "chen") and "--resume" not in first
     assert first[first.index("--steps") + 1] == "3000" and first[first.index("--seed") + 1] == "0"
     assert steps[1].argv[steps[1].argv.index("--checkpoint") + 1] == str(steps[0].output / "checkpoint.pt")
+    only_second = plan_steps(plan, seeds=(1,))
+    assert [s.kind for s in only_second] == ["train", "eval"] and only_second[0].argv == steps[3].argv
     ran = []
     assert run_plan(plan, steps, say=lambda line: None,
                     run=lambda argv: ran.append(argv) or subprocess.CompletedProcess(argv, 0)) == 5

@@ -20,13 +20,14 @@ def reproduce_command(
                                  "running them."),
     agent: list[str] = typer.Option([], "--agent", help="Only this agent's entries (repeatable)."),
     task: list[str] = typer.Option([], "--task", help="Only evaluations on this task (repeatable)."),
+    seed: list[int] = typer.Option([], "--seed", help="Only this training seed of each entry (repeatable)."),
 ) -> None:
     """Reproduce the leaderboards: every plan entry trained on one budget, evaluated and submitted. Stop it at
     any time; run it again and finished steps are skipped."""
     from savibench.reproduce import is_done, load_plan, plan_steps, run_plan
 
     loaded = load_plan(plan)
-    steps = plan_steps(loaded, tuple(agent), tuple(task))
+    steps = plan_steps(loaded, tuple(agent), tuple(task), tuple(seed))
     if not steps:
         console.print(f"nothing in {plan} matches --agent {agent or 'any'} --task {task or 'any'}.")
         return
