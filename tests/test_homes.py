@@ -200,3 +200,22 @@ def test_scenes_show_labels_and_lists_object_ids_and_stats_counts_openings(cpu_t
     assert stats.exit_code == 0, stats.output
     assert "zone edges" in stats.output and "openings (doors + wide openings; zone boundaries" in stats.output
     assert "bathroom" in stats.output and "living room" in stats.output
+
+
+@pytest.mark.parametrize("preset", ["cpu", "paper"])
+def test_a_homes_rooms_are_a_real_homes_mix(preset):
+    """One kitchen, a living area larger than the bedrooms, small bathrooms at most one per bedroom and one, and no
+    dormitory: at most MAX_BEDROOMS bedrooms (a paper home held 26 bedrooms and 13 bathrooms before g4)."""
+    from collections import Counter
+
+    from savibench.sim.layout import MAX_BEDROOMS, generate_floor_plan
+    from savibench.sim.presets import PRESETS, scene_seed
+
+    for index in range(6):
+        plan = generate_floor_plan(PRESETS[preset], np.random.default_rng(scene_seed("val", index)))
+        types = Counter(room.type for room in plan.rooms)
+        area = {t: np.mean([(r.bounds[2] - r.bounds[0]) * (r.bounds[3] - r.bounds[1]) for r in plan.rooms
+                            if r.type == t]) for t in types}
+        assert types["kitchen"] == 1 and types["living_room"] >= 1 and 1 <= types["bedroom"] <= MAX_BEDROOMS
+        assert types["bathroom"] <= types["bedroom"] + 1 and area["bathroom"] < area["bedroom"] < area["living_room"]
+        assert types["office"] <= (2 if preset == "cpu" else 2 + (len(plan.rooms) - 20) // 2)

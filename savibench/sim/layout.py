@@ -30,6 +30,7 @@ from savibench.sim.types import DOOR, DOOR_WIDTH, WIDE_OPENING, ZONE_BOUNDARY, D
 
 Rect = tuple[int, int, int, int]  # x0, y0, x1, y1 on integer wall lines
 _STRIP_SHARE = 0.35  # of splits that cut a strip of the minimum room side off one end
+MAX_BEDROOMS = 8  # a large home's rooms beyond this many bedrooms are further lounges and offices
 
 
 @dataclass(frozen=True)
@@ -94,7 +95,9 @@ def room_mix(count: int, rng: np.random.Generator) -> tuple[list[str], list[str]
     Large (the largest rooms, largest first): the living room, a dining room from 5 rooms on and a second
     lounge from 14; the kitchen is listed first among the middle rooms. Small (the smallest rooms):
     bathrooms, about one per two bedrooms, and one or two laundries/closets. Middle: the kitchen, at most
-    two offices, a gym in homes of 16 rooms or more, and bedrooms.
+    two offices, a gym in homes of 16 rooms or more, and bedrooms; a mansion's rooms beyond
+    :data:`MAX_BEDROOMS` bedrooms become further lounges (living rooms) and offices, in turn, and its
+    bathrooms beyond one per bedroom and one more become closets.
     """
     large = ["living_room"] + ["dining_room"] * (count >= 5) + ["living_room"] * (count >= 14)
     rest = count - len(large) - 1  # the kitchen
@@ -103,8 +106,12 @@ def room_mix(count: int, rng: np.random.Generator) -> tuple[list[str], list[str]
     offices = min(2, max(0, rest - bathrooms - laundries - 2) // 3)
     gyms = int(count >= 16)
     bedrooms = rest - bathrooms - laundries - offices - gyms
+    extra = [("living_room", "office")[k % 2] for k in range(max(0, bedrooms - MAX_BEDROOMS))]
+    bedrooms -= len(extra)
+    closets = max(0, bathrooms - bedrooms - 1)  # at most one bathroom per bedroom and one more
+    bathrooms, laundries = bathrooms - closets, laundries + closets
     small = ["bathroom"] * bathrooms + ["laundry"] * laundries
-    middle = ["office"] * offices + ["gym"] * gyms + ["bedroom"] * bedrooms
+    middle = ["office"] * offices + ["gym"] * gyms + ["bedroom"] * bedrooms + extra
     rng.shuffle(small)
     rng.shuffle(middle)
     return large, small, ["kitchen"] * (count > len(large)) + middle

@@ -35,8 +35,8 @@ class ScenePreset:
 PRESETS: dict[str, ScenePreset] = {
     "cpu": ScenePreset("cpu", width=(22, 26), depth=(16, 19), max_room_area=64, min_room_side=3,
                        corridors=1, extra_door_probability=0.15, instance_scale=0.7),
-    "paper": ScenePreset("paper", width=(40, 46), depth=(28, 34), max_room_area=64, min_room_side=3,
-                         corridors=2, extra_door_probability=0.15, instance_scale=0.22),
+    "paper": ScenePreset("paper", width=(40, 46), depth=(28, 34), max_room_area=160, min_room_side=3,
+                         corridors=2, extra_door_probability=0.15, instance_scale=0.45),
 }  # fmt: skip
 
 
