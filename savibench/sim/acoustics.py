@@ -23,8 +23,8 @@ The model, as game and VR audio engines build it:
   ``MATCH_DISTANCE`` before the hand-over. Early images fade out and the tail fades in, in energy,
   over ``CROSSFADE_DISTANCE``, so the decay continues without a step. In long rooms the hand-over
   moves out to ``EARLY_SPAN`` past the first arrival, so a far direct sound is never lost.
-* **Binaural rendering** uses a spherical head: Woodworth's ITD on the lateral angle (which mirrors
-  sources behind the ears) and Brown & Duda's one-pole/one-zero head shadow per ear, applied in the
+* **Binaural rendering** uses Brown & Duda's structural head model (:mod:`savibench.sim.head`):
+  Woodworth's ITD, their one-pole/one-zero head shadow per ear and their pinna echoes, applied in the
   frequency domain with exact fractional delays.
 
 Furniture is left out of the acoustic geometry: walls, floors, ceilings and doorways alone shape
@@ -35,7 +35,6 @@ Pressure is normalised to 1 at 1 m in free field.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import json
 import zlib
@@ -48,20 +47,17 @@ import numpy as np
 import pyroomacoustics as pra
 import scipy.fft
 import scipy.integrate
-import threadpoolctl
 from scipy.sparse.csgraph import shortest_path
 
 from savibench.errors import SavibenchError
 from savibench.sim.cache import cache_dir, load_entry, save_entry
-from savibench.sim.types import EAR_HEIGHT, HEADING_VECTORS, Doorway, Room
+from savibench.sim.head import EARLY_MARGIN, SAMPLE_RATE, SPEED_OF_SOUND, early_response
+from savibench.sim.types import EAR_HEIGHT, Doorway, Room
 
 if TYPE_CHECKING:
     from savibench.sim.scene import Scene
 
-ACOUSTICS_VERSION = "a1"
-SAMPLE_RATE = 16000  # Hz
-SPEED_OF_SOUND = 343.0  # m/s
-HEAD_RADIUS = 0.0875  # m
+ACOUSTICS_VERSION = "a2"
 # 1 s: the longest Eyring T60 of generated rooms (absorption >= 0.1) is about 1.1 s, and T20 needs
 # the decay down to -25 dB (0.42 T60) while truncating the Schroeder integral still costs nothing
 # there; test rooms up to T60 = 1.7 s keep the bias below 5%.
@@ -74,9 +70,6 @@ MATCH_DISTANCE = 4.0  # m of early images before the hand-over that set the tail
 DIFFRACTION_DB_PER_DEGREE = 0.12
 MIN_DISTANCE = 0.25  # m; closer sources are rendered as if at this distance
 RIR_CACHE_SIZE = 128  # RIRs (128 kB each) kept in memory per scene
-_ALPHA_MIN, _THETA_MIN = 0.1, 150.0  # Brown & Duda head-shadow constants (theta in degrees)
-_TAPER_HZ = (7000.0, 8000.0)  # raised-cosine roll-off to Nyquist, so fractional delays ring briefly
-_EARLY_MARGIN = 64  # samples of the early FFT grid kept free around the arrivals
 _TRAVELLED = SPEED_OF_SOUND * np.arange(RIR_LENGTH) / SAMPLE_RATE  # m of path at each sample
 _ROOM_ARRAYS = ("image_sign", "image_offset", "image_damping", "image_order", "wall_keep")
 
@@ -168,90 +161,6 @@ def room_acoustics(room: Room) -> RoomAcoustics:
                          room.absorption), order, min(target, complete), sign.astype(np.int8), offset,
                          damping.astype(np.float64), orders.astype(np.int16),
                          _wall_keep(sign, offset, orders, dims))
-
-
-@dataclass(frozen=True)
-class _FrequencyGrid:
-    """An FFT grid of ``size`` samples: head-shadow terms and the factorisation of its bins.
-
-    Bin k = high * low_steps + low, so exp(-j w_k tau) is the product of one phasor from a table over
-    ``high`` and one over ``low``, and a sum over arrivals becomes a product of two small matrices.
-    """
-
-    size: int
-    low_steps: int
-    high_steps: int
-    pole: np.ndarray  # (bins,) complex64: anti-ringing taper / (1 + j w / 2 w0)
-    zero: np.ndarray  # (bins,) complex64: j w / 2 w0
-
-
-@functools.lru_cache(maxsize=8)
-def _frequency_grid(size: int) -> _FrequencyGrid:
-    bins = size // 2 + 1
-    low_steps = int(np.ceil(np.sqrt(bins)))
-    frequency = np.arange(bins) * SAMPLE_RATE / size
-    taper = np.cos(np.pi / 2 * np.clip((frequency - _TAPER_HZ[0]) / (_TAPER_HZ[1] - _TAPER_HZ[0]), 0, 1)) ** 2
-    corner = 2 * np.pi * frequency / (2 * SPEED_OF_SOUND / HEAD_RADIUS)
-    pole, zero = (taper / (1 + 1j * corner)).astype(np.complex64), (1j * corner).astype(np.complex64)
-    return _FrequencyGrid(size, low_steps, int(np.ceil(bins / low_steps)), pole, zero)
-
-
-def _unit_phasors(cycles: np.ndarray, steps: np.ndarray) -> np.ndarray:
-    """exp(-2 pi j cycles steps) as complex64 (n, len(steps)), the phase reduced in float64 first."""
-    phase = (2 * np.pi * np.mod(np.outer(cycles, steps), 1.0)).astype(np.float32)
-    phasors = np.empty(phase.shape, dtype=np.complex64)
-    np.cos(phase, out=phasors.real)
-    np.negative(np.sin(phase), out=phasors.imag)
-    return phasors
-
-
-@functools.cache
-def _blas() -> threadpoolctl.ThreadpoolController:
-    return threadpoolctl.ThreadpoolController()
-
-
-def _ear_spectrum(grid: _FrequencyGrid, delays: np.ndarray, amplitude: np.ndarray,
-                  alpha: np.ndarray) -> np.ndarray:
-    """One ear's spectrum on ``grid``: every arrival an exact fractional delay through the head shadow.
-
-    Brown & Duda's H = (1 + j alpha w / 2 w0) / (1 + j w / 2 w0) splits into a sum weighted by the
-    amplitudes and one weighted by amplitude * alpha, both from one matrix product.
-    """
-    cycles = delays * (SAMPLE_RATE / grid.size)
-    high = _unit_phasors(cycles, np.arange(grid.high_steps) * grid.low_steps)
-    low = _unit_phasors(cycles, np.arange(grid.low_steps))
-    weights = np.stack([amplitude, amplitude * alpha]).astype(np.float32)
-    weighted_high = (weights[:, :, None] * high[None]).transpose(0, 2, 1).reshape(-1, len(delays))
-    with _blas().limit(limits=1, user_api="blas"):  # products this small only lose to thread contention
-        plain, shaded = (weighted_high @ low).reshape(2, -1)[:, : len(grid.pole)]
-    return grid.pole * (plain + grid.zero * shaded)
-
-
-def early_response(directions: np.ndarray, delays: np.ndarray, amplitude: np.ndarray,
-                   heading: int) -> np.ndarray:
-    """(2, RIR_LENGTH) binaural sum of discrete arrivals at a spherical head facing ``heading``.
-
-    ``directions`` (n, 3) are unit vectors from the head towards each arrival, ``delays`` (n,) seconds
-    below ``RIR_LENGTH / SAMPLE_RATE``, ``amplitude`` (n,) pressures. Each arrival gets Woodworth's
-    ITD on its lateral angle and Brown & Duda's shadow per ear, on the shortest FFT grid holding them.
-    """
-    response = np.zeros((2, RIR_LENGTH))
-    if len(delays) == 0:
-        return response
-    facing = HEADING_VECTORS[heading]
-    lateral_sine = np.clip(directions @ np.array([facing[1], -facing[0], 0.0]), -1.0, 1.0)  # + is right
-    itd = HEAD_RADIUS / SPEED_OF_SOUND * (np.arcsin(lateral_sine) + lateral_sine)  # > 0: right ear leads
-    start = max(int(delays.min() * SAMPLE_RATE) - _EARLY_MARGIN, 0)
-    span = delays.max() * SAMPLE_RATE - start + 2 * _EARLY_MARGIN
-    size = min(1 << int(np.ceil(np.log2(max(span, 1024)))), RIR_LENGTH)
-    start = min(start, RIR_LENGTH - size)
-    grid, spectra = _frequency_grid(size), []
-    for ear_axis, shift in ((-1.0, 0.5), (1.0, -0.5)):  # left, right
-        incidence = np.degrees(np.arccos(ear_axis * lateral_sine))
-        alpha = (1 + _ALPHA_MIN / 2) + (1 - _ALPHA_MIN / 2) * np.cos(np.pi * incidence / _THETA_MIN)
-        spectra.append(_ear_spectrum(grid, delays + shift * itd - start / SAMPLE_RATE, amplitude, alpha))
-    response[:, start : start + size] = scipy.fft.irfft(np.stack(spectra), n=size, axis=1)
-    return response
 
 
 @dataclass
@@ -532,8 +441,9 @@ class SceneAcoustics:
         if arrivals:
             columns = list(zip(*arrivals, strict=True))
             directions, delays, amplitude = (np.concatenate(column) for column in columns[:3])
-            audible = delays < (RIR_LENGTH - _EARLY_MARGIN) / SAMPLE_RATE
-            response += early_response(directions[audible], delays[audible], amplitude[audible], heading)
+            audible = delays < (RIR_LENGTH - EARLY_MARGIN) / SAMPLE_RATE
+            response += early_response(directions[audible], delays[audible], amplitude[audible], heading,
+                                       RIR_LENGTH)
             response += self._tail(envelope, key)
         result = response.astype(np.float32)
         result.flags.writeable = False

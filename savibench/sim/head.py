@@ -1,0 +1,190 @@
+"""The listener's head as binaural filters: a rigid sphere with Brown & Duda's structural pinna.
+
+Brown & Duda, "A structural model for binaural sound synthesis", IEEE Trans. Speech Audio Process.
+6(5), 1998, built from three parts, each applied per arrival in the frequency domain:
+
+* **Interaural time difference**: Woodworth's formula on the lateral angle, (a / c)(theta + sin theta),
+  which mirrors sources behind the ears onto the front (the cone of confusion).
+* **Head shadow**: their one-pole/one-zero filter per ear, H = (1 + j alpha w / 2 w0) / (1 + j w / 2 w0),
+  with alpha from the angle between the arrival and the ear's axis. Left/right symmetric and front/back
+  symmetric: it gives the ILD, never the front/back cue.
+* **Pinna**: their five pinna echoes, arriving tau_k = A_k cos(theta / 2) sin(D_k (90 deg - phi)) + B_k
+  samples at 44.1 kHz after the sound itself with reflection coefficients rho_k (their Table I), theta the
+  azimuth (0 ahead, +-180 deg behind) and phi the elevation. cos(theta / 2) falls from 1 ahead to 0 behind,
+  so the echoes move, and with them the comb of notches and peaks above 2 kHz: the front/back cue. Both
+  ears get the same pinna (cos(theta / 2) is even in theta), so ITD and ILD are untouched. The paper
+  fitted the frontal hemisphere; here the formula is used as written over the whole sphere (our choice).
+  The coefficients sum to 1, so the pinna leaves low frequencies alone. Only the
+  :data:`PINNA_ARRIVALS` strongest arrivals of a response (the direct sound and the first reflections,
+  which carry the direction) get the echoes: rendering them for every late image would cost six times
+  as much for a filter that averages out over the diffuse field.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.fft
+import threadpoolctl
+
+from savibench.sim.types import HEADING_VECTORS
+
+SAMPLE_RATE = 16000  # Hz, of every impulse response
+SPEED_OF_SOUND = 343.0  # m/s
+HEAD_RADIUS = 0.0875  # m
+PINNA_ARRIVALS = 8  # strongest arrivals of a response that get the pinna echoes
+_ALPHA_MIN, _THETA_MIN = 0.1, 150.0  # Brown & Duda head-shadow constants (theta in degrees)
+# Brown & Duda (1998) Table I: reflection coefficient, A, B (samples at 44.1 kHz) and D of each pinna echo.
+_PINNA_RHO = np.array([0.5, -1.0, 0.5, -0.25, 0.25])
+_PINNA_A = np.array([1.0, 5.0, 5.0, 5.0, 5.0])
+_PINNA_B = np.array([2.0, 4.0, 7.0, 11.0, 13.0])
+_PINNA_D = np.array([1.0, 0.5, 0.5, 0.5, 0.5])
+_PINNA_RATE = 44100.0  # Hz, the sample rate of the table's delays
+_TAPER_HZ = (7000.0, 8000.0)  # raised-cosine roll-off to Nyquist, so fractional delays ring briefly
+EARLY_MARGIN = 64  # samples of the early FFT grid kept free around the arrivals
+
+
+@dataclass(frozen=True)
+class HeadAngles:
+    """Where arrivals come from, seen by a head facing one heading (arrays over arrivals)."""
+
+    lateral_sine: np.ndarray  # sine of the lateral angle, > 0 to the right
+    azimuth: np.ndarray  # degrees, 0 ahead, +-180 behind
+    elevation: np.ndarray  # degrees, > 0 above the ears
+
+    @property
+    def itd(self) -> np.ndarray:
+        """Woodworth's interaural time difference in seconds, > 0 when the right ear leads."""
+        return HEAD_RADIUS / SPEED_OF_SOUND * (np.arcsin(self.lateral_sine) + self.lateral_sine)
+
+    def shadow_alpha(self, ear_axis: float) -> np.ndarray:
+        """Brown & Duda's alpha for the ear on ``ear_axis`` (-1 left, +1 right)."""
+        incidence = np.degrees(np.arccos(ear_axis * self.lateral_sine))
+        return (1 + _ALPHA_MIN / 2) + (1 - _ALPHA_MIN / 2) * np.cos(np.pi * incidence / _THETA_MIN)
+
+    def pinna_echoes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n, 5) delays in seconds after each arrival and (5,) reflection coefficients of its pinna echoes."""
+        front = np.cos(np.radians(self.azimuth) / 2)[:, None]  # 1 ahead, 0 behind
+        spread = front * np.sin(np.radians(_PINNA_D * (90.0 - self.elevation[:, None])))
+        return (_PINNA_A * spread + _PINNA_B) / _PINNA_RATE, _PINNA_RHO
+
+
+def head_angles(directions: np.ndarray, heading: int) -> HeadAngles:
+    """Angles of unit ``directions`` (n, 3) from the head towards each arrival, for a head facing ``heading``."""
+    facing = HEADING_VECTORS[heading]
+    right = np.array([facing[1], -facing[0], 0.0])
+    lateral = np.clip(directions @ right, -1.0, 1.0)
+    azimuth = np.degrees(np.arctan2(lateral, directions @ facing))
+    elevation = np.degrees(np.arcsin(np.clip(directions[:, 2], -1.0, 1.0)))
+    return HeadAngles(lateral, azimuth, elevation)
+
+
+@dataclass(frozen=True)
+class _FrequencyGrid:
+    """An FFT grid of ``size`` samples: head-shadow terms and the factorisation of its bins.
+
+    Bin k = high * low_steps + low, so exp(-j w_k tau) is the product of one phasor from a table over
+    ``high`` and one over ``low``, and a sum over arrivals becomes a product of two small matrices.
+    """
+
+    size: int
+    low_steps: int
+    high_steps: int
+    pole: np.ndarray  # (bins,) complex64: anti-ringing taper / (1 + j w / 2 w0)
+    zero: np.ndarray  # (bins,) complex64: j w / 2 w0
+
+
+@functools.lru_cache(maxsize=8)
+def _frequency_grid(size: int) -> _FrequencyGrid:
+    bins = size // 2 + 1
+    low_steps = int(np.ceil(np.sqrt(bins)))
+    frequency = np.arange(bins) * SAMPLE_RATE / size
+    taper = np.cos(np.pi / 2 * np.clip((frequency - _TAPER_HZ[0]) / (_TAPER_HZ[1] - _TAPER_HZ[0]), 0, 1)) ** 2
+    corner = 2 * np.pi * frequency / (2 * SPEED_OF_SOUND / HEAD_RADIUS)
+    pole, zero = (taper / (1 + 1j * corner)).astype(np.complex64), (1j * corner).astype(np.complex64)
+    return _FrequencyGrid(size, low_steps, int(np.ceil(bins / low_steps)), pole, zero)
+
+
+def _unit_phasors(cycles: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """exp(-2 pi j cycles steps) as complex64 (n, len(steps)), the phase reduced in float64 first."""
+    phase = (2 * np.pi * np.mod(np.outer(cycles, steps), 1.0)).astype(np.float32)
+    phasors = np.empty(phase.shape, dtype=np.complex64)
+    np.cos(phase, out=phasors.real)
+    np.negative(np.sin(phase), out=phasors.imag)
+    return phasors
+
+
+@functools.cache
+def _blas() -> threadpoolctl.ThreadpoolController:
+    return threadpoolctl.ThreadpoolController()
+
+
+def _ear_spectrum(grid: _FrequencyGrid, delays: np.ndarray, amplitude: np.ndarray,
+                  alpha: np.ndarray) -> np.ndarray:
+    """One ear's spectrum on ``grid``: every arrival an exact fractional delay through the head shadow.
+
+    The shadow H = (1 + j alpha w / 2 w0) / (1 + j w / 2 w0) splits into a sum weighted by the
+    amplitudes and one weighted by amplitude * alpha, both from one matrix product.
+    """
+    cycles = delays * (SAMPLE_RATE / grid.size)
+    high = _unit_phasors(cycles, np.arange(grid.high_steps) * grid.low_steps)
+    low = _unit_phasors(cycles, np.arange(grid.low_steps))
+    weights = np.stack([amplitude, amplitude * alpha]).astype(np.float32)
+    weighted_high = (weights[:, :, None] * high[None]).transpose(0, 2, 1).reshape(-1, len(delays))
+    with _blas().limit(limits=1, user_api="blas"):  # products this small only lose to thread contention
+        plain, shaded = (weighted_high @ low).reshape(2, -1)[:, : len(grid.pole)]
+    return grid.pole * (plain + grid.zero * shaded)
+
+
+def _with_pinna_echoes(directions: np.ndarray, delays: np.ndarray, amplitude: np.ndarray,
+                       heading: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The arrivals plus the pinna echoes of the :data:`PINNA_ARRIVALS` strongest, as more arrivals."""
+    strongest = np.argsort(-np.abs(amplitude), kind="stable")[:PINNA_ARRIVALS]
+    echo_delays, rho = head_angles(directions[strongest], heading).pinna_echoes()
+    return (np.concatenate([directions, np.repeat(directions[strongest], len(rho), axis=0)]),
+            np.concatenate([delays, (delays[strongest, None] + echo_delays).ravel()]),
+            np.concatenate([amplitude, (amplitude[strongest, None] * rho).ravel()]))
+
+
+def early_response(directions: np.ndarray, delays: np.ndarray, amplitude: np.ndarray,
+                   heading: int, length: int) -> np.ndarray:
+    """(2, length) binaural sum of discrete arrivals at the head facing ``heading``, left ear first.
+
+    ``directions`` (n, 3) are unit vectors from the head towards each arrival, ``delays`` (n,) seconds
+    below ``length / SAMPLE_RATE`` (less the echoes' 0.4 ms), ``amplitude`` (n,) pressures. Each arrival
+    gets its ITD, head shadow per ear and, for the strongest, the pinna echoes, on the shortest FFT grid
+    holding them.
+    """
+    response = np.zeros((2, length))
+    if len(delays) == 0:
+        return response
+    directions, delays, amplitude = _with_pinna_echoes(directions, delays, amplitude, heading)
+    angles = head_angles(directions, heading)
+    start = max(int(delays.min() * SAMPLE_RATE) - EARLY_MARGIN, 0)
+    span = delays.max() * SAMPLE_RATE - start + 2 * EARLY_MARGIN
+    size = min(1 << int(np.ceil(np.log2(max(span, 1024)))), length)
+    start = min(start, length - size)
+    grid, spectra = _frequency_grid(size), []
+    for ear_axis, shift in ((-1.0, 0.5), (1.0, -0.5)):  # left, right
+        spectra.append(_ear_spectrum(grid, delays + shift * angles.itd - start / SAMPLE_RATE, amplitude,
+                                     angles.shadow_alpha(ear_axis)))
+    response[:, start : start + size] = scipy.fft.irfft(np.stack(spectra), n=size, axis=1)
+    return response
+
+
+def direction_filters(direction: np.ndarray, heading: int, size: int) -> np.ndarray:
+    """(2, size // 2 + 1) complex64 spectra of the two ears for sound from one unit ``direction``.
+
+    The same ITD, shadow and pinna as :func:`early_response`, on the rfft grid of ``size`` samples: the
+    filter a stream from that direction (e.g. the reverberation radiated by an opening) goes through.
+    """
+    angles = head_angles(np.asarray(direction, dtype=float)[None], heading)
+    grid = _frequency_grid(size)
+    omega = 2 * np.pi * np.fft.rfftfreq(size, 1 / SAMPLE_RATE)
+    echo_delays, rho = angles.pinna_echoes()
+    pinna = 1.0 + (rho * np.exp(-1j * omega[:, None] * echo_delays[0])).sum(axis=1)
+    filters = [grid.pole * (1 + angles.shadow_alpha(ear_axis)[0] * grid.zero) * pinna
+               * np.exp(-1j * omega * shift * angles.itd[0]) for ear_axis, shift in ((-1.0, 0.5), (1.0, -0.5))]
+    return np.stack(filters).astype(np.complex64)
