@@ -9,6 +9,7 @@ Schroeder backward integration, fitted from -5 to -25 dB and multiplied by 3.
 from __future__ import annotations
 
 import numpy as np
+import pyroomacoustics as pra
 import pytest
 import scipy.signal
 import scipy.stats
@@ -25,6 +26,7 @@ from savibench.sim.acoustics import (
     eyring_t60,
 )
 from savibench.sim.layout import floor_plan_from_rooms
+from savibench.sim.materials import MID_BANDS, band_t60, surface_absorption
 from savibench.sim.scene import scene_from_plan
 from savibench.sim.types import EAR_HEIGHT, HEADING_VECTORS, turn_left
 
@@ -238,6 +240,9 @@ ROOMS = [((4, 3), 0.05), ((6, 5), 0.15), ((9, 7), 0.4), ((3, 8), 0.25)]
 
 @pytest.mark.parametrize(("size", "absorption"), ROOMS, ids=[f"{w}x{d}-a{a}" for (w, d), a in ROOMS])
 def test_reverberation_time_matches_eyring_and_the_tail_continues_the_early_decay(size, absorption) -> None:
+    """Acoustics a2: the T60 per octave band is Eyring's for the furnished surfaces' mean absorption with
+    air absorption (a1 had one broadband absorption), measured by Schroeder per band; the hand-over
+    checks use the mid band's rate."""
     width, depth = size
     scene = home([("living_room", (0, 0, width, depth))], height=2.7, absorption=absorption)
     acoustics = SceneAcoustics(scene)
@@ -246,10 +251,17 @@ def test_reverberation_time_matches_eyring_and_the_tail_continues_the_early_deca
     # Close enough that the room's own hand-over distance applies, not the long-room extension.
     assert np.linalg.norm(np.array(source) - ears(scene, node)) + EARLY_SPAN < room.handover_distance
     rir = acoustics.rir(source, node, 1)
-    volume = width * depth * 2.7
-    predicted = eyring_t60(volume, 2 * (width * depth + 2.7 * (width + depth)), absorption)
-    assert room.t60 == pytest.approx(predicted)
-    assert t20(rir) == pytest.approx(predicted, rel=0.3)
+    volume, surface = width * depth * 2.7, 2 * (width * depth + 2.7 * (width + depth))
+    faces = {"west": depth * 2.7, "east": depth * 2.7, "south": width * 2.7, "north": width * 2.7,
+             "floor": width * depth, "ceiling": width * depth}
+    by_face = surface_absorption(scene.rooms[0], ())
+    mean_absorption = sum(area * by_face[name] for name, area in faces.items()) / surface
+    air = np.array(pra.parameters.Physics().get_air_absorption()["coeffs"])
+    assert room.t60 == pytest.approx(eyring_t60(volume, surface, mean_absorption, air))
+    measured = band_t60(rir)
+    assert measured[list(MID_BANDS)].mean() == pytest.approx(room.mid_t60, rel=0.3)
+    assert measured[5] == pytest.approx(room.t60[5], rel=0.3)  # 4 kHz
+    predicted = room.mid_t60
     # Across the hand-over the EDC drops by what the decay rate predicts, within 6 dB: no jump, no gap.
     decay = edc_db(rir)
     before = int((room.handover_distance - CROSSFADE_DISTANCE) / SPEED_OF_SOUND * SAMPLE_RATE) - 160

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_acoustics import arrival_sample, ears, home
+from test_acoustics import arrival_sample, ears, first_arrival, home
 
-from savibench.sim.acoustics import SAMPLE_RATE, binaural_rir
+from savibench.sim.acoustics import SAMPLE_RATE, SceneAcoustics, binaural_rir
+from savibench.sim.layout import floor_plan_from_rooms
+from savibench.sim.scene import scene_from_plan
 
 
 def band_energy_db(rir: np.ndarray, at: int, low: float, high: float) -> float:
@@ -38,3 +40,41 @@ def test_a_source_ahead_and_its_mirror_behind_differ_above_4_khz(hall, distance:
         front, back = binaural_rir(hall, ahead, node, heading), binaural_rir(hall, behind, node, heading)
         assert sign * (band_energy_db(back, at, 4000, 8000) - band_energy_db(front, at, 4000, 8000)) >= 2.0
         assert sign * (band_energy_db(front, at, 2000, 4000) - band_energy_db(back, at, 2000, 4000)) >= 2.0
+
+
+def next_rooms(far: str = "bathroom", door=None, opening=None):
+    """A well-furnished bedroom (x 0-6) beside a room of type ``far`` (x 6-12), joined on x = 6 at y 2-3
+    by a 1 m door or a wider opening centred there."""
+    plan = floor_plan_from_rooms([("bedroom", (0, 0, 6, 6)), (far, (6, 0, 12, 6))], [door] if door else [], 3.0,
+                                 0.4, openings=[opening] if opening else [])
+    return scene_from_plan(plan, image_size=8)
+
+
+def late_energy_db(rir: np.ndarray, after: float = 0.05) -> np.ndarray:
+    """(left, right) energy in dB from ``after`` seconds past the first arrival to the end."""
+    start = first_arrival(rir) + int(after * SAMPLE_RATE)
+    return 10 * np.log10((rir[:, start:].astype(float) ** 2).sum(axis=1))
+
+
+HIDDEN_SOURCE = (10.5, 5.5, 1.2)  # in the far room's corner, out of sight through either opening
+
+
+@pytest.mark.parametrize("where", [(3.5, 2.5), (2.5, 4.5)])
+def test_a_3_m_opening_passes_about_three_times_the_reverberation_of_a_1_m_door(where) -> None:
+    """The far room's reverberation comes through in proportion to the solid angle of the opening: 3 m x 3 m
+    against 1 m x 2.1 m gives 10 log10(3) +- 3 dB of late energy (measured 4.4 and 3.1 dB). Fails with the
+    openings' reverberation off (0.2 and -1.4 dB) or with a solid angle that ignores the opening (0.3, -0.6)."""
+    door, opening = next_rooms(door=(6.0, 2.5)), next_rooms(opening=(6.0, 2.5, 3))
+    levels = [late_energy_db(SceneAcoustics(scene).rir(HIDDEN_SOURCE, scene.node_at(*where), 1))
+              for scene in (door, opening)]
+    gain = 10 * np.log10(np.sum(10 ** (levels[1] / 10)) / np.sum(10 ** (levels[0] / 10)))
+    assert abs(gain - 10 * np.log10(3)) <= 3.0
+
+
+def test_a_livelier_far_room_sends_more_reverberation_through_the_door() -> None:
+    """A tiled bathroom beyond the door instead of a bedroom: +2.6 dB of late energy at the ear facing the door
+    (the listener's own room unchanged). Fails (+0.35 dB) with the openings' reverberation off."""
+    where = (3.5, 2.5)  # facing +y, the door on the x = 6 wall is to the right
+    levels = [late_energy_db(SceneAcoustics(scene).rir(HIDDEN_SOURCE, scene.node_at(*where), 1))[1]
+              for scene in (next_rooms("bedroom", door=(6.0, 2.5)), next_rooms("bathroom", door=(6.0, 2.5)))]
+    assert levels[1] - levels[0] >= 1.5

@@ -17,18 +17,34 @@ The model, as game and VR audio engines build it:
   broadband linear stand-in for the shadow-zone loss of a wedge at mid frequencies. Every doorway of
   the listener's room gets such a virtual source, reached by a chain that avoids the listener's
   room; its image sources in that room each pay the loss of their own bend at the opening.
+* **Through openings, the far room's reverberation** (coupled rooms: Kuttruff, *Room Acoustics*, 5th
+  ed., 2009, on coupled rooms; Cremer & Mueller, *Principles and Applications of Room Acoustics*, vol. 1).
+  Each opening of the listener's room on a chain to the source is a window onto the diffuse field of
+  the room beyond it. That field is the source room's (per metre of path, 4 pi / V exp(-13.8 d / c T60),
+  which integrates to 16 pi / A), carried down the chain with the coupling loss S_opening / A of every
+  further room, and it decays at the far room's T60 per octave band. The listener receives the share
+  Omega / 4 pi of it, Omega the solid angle the opening (its full width and height) subtends, from the
+  opening's direction through the head model, starting when the direct sound reaches the listener
+  through that opening. It is rendered as scene-fixed noise under that envelope, apart from the tail's.
+  The share this radiation adds to the listener room's own diffuse field is left out.
 * **The late tail** is noise, decorrelated between the ears and fixed by the scene, under the
-  statistical image-source envelope: energy 4 pi c / V * exp(-13.8 t / T60) per unit time, with the
-  Eyring T60 of the listener's room, scaled to the energy of the images in the last
-  ``MATCH_DISTANCE`` before the hand-over. Early images fade out and the tail fades in, in energy,
-  over ``CROSSFADE_DISTANCE``, so the decay continues without a step. In long rooms the hand-over
-  moves out to ``EARLY_SPAN`` past the first arrival, so a far direct sound is never lost.
+  statistical image-source envelope: energy 4 pi c / V * exp(-13.8 t / T60) per unit time, per octave
+  band with the band's Eyring T60 (with air absorption) of the listener's room, scaled to the energy of
+  the images in the last ``MATCH_DISTANCE`` before the hand-over. Early images fade out and the tail
+  fades in, in energy, over ``CROSSFADE_DISTANCE``, so the decay continues without a step. In long
+  rooms the hand-over moves out to ``EARLY_SPAN`` past the first arrival, so a far direct sound is
+  never lost.
+* **Absorption** is per octave band, 125 Hz - 8 kHz, from materials by room type and the soft
+  furniture in the room (:mod:`savibench.sim.materials`, Vorlaender's table as pyroomacoustics ships
+  it), on pyroomacoustics' multi-band ``ShoeBox``. Early images carry the mid-band (500 Hz - 1 kHz)
+  damping: their spectrum is flat, and the frequency dependence is in the tail and the openings' field.
 * **Binaural rendering** uses Brown & Duda's structural head model (:mod:`savibench.sim.head`):
   Woodworth's ITD, their one-pole/one-zero head shadow per ear and their pinna echoes, applied in the
   frequency domain with exact fractional delays.
 
 Furniture is left out of the acoustic geometry: walls, floors, ceilings and doorways alone shape
-the sound. Reflections in the source's room are not carried through doorways into other rooms.
+the sound, and furniture only absorbs. The source room's discrete reflections are not carried through
+doorways into other rooms; its reverberation is, as the openings' field above.
 Pressure is normalised to 1 at 1 m in free field.
 """
 
@@ -39,6 +55,7 @@ import hashlib
 import json
 import zlib
 from collections import OrderedDict
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -51,14 +68,15 @@ from scipy.sparse.csgraph import shortest_path
 
 from savibench.errors import SavibenchError
 from savibench.sim.cache import cache_dir, load_entry, save_entry
-from savibench.sim.head import EARLY_MARGIN, SAMPLE_RATE, SPEED_OF_SOUND, early_response
-from savibench.sim.types import EAR_HEIGHT, Doorway, Room
+from savibench.sim.head import EARLY_MARGIN, SAMPLE_RATE, SPEED_OF_SOUND, direction_filters, early_response
+from savibench.sim.materials import MID_BANDS, SOFT_FURNITURE, WALLS, octave_split, pra_materials, surface_absorption
+from savibench.sim.types import EAR_HEIGHT, Doorway, Room, SceneObject
 
 if TYPE_CHECKING:
     from savibench.sim.scene import Scene
 
 ACOUSTICS_VERSION = "a2"
-# 1 s: the longest Eyring T60 of generated rooms (absorption >= 0.1) is about 1.1 s, and T20 needs
+# 1 s: the longest mid-band Eyring T60 of generated rooms (tiled kitchens, bathrooms) is about 1.4 s, and T20 needs
 # the decay down to -25 dB (0.42 T60) while truncating the Schroeder integral still costs nothing
 # there; test rooms up to T60 = 1.7 s keep the bias below 5%.
 RIR_LENGTH = 16000
@@ -71,34 +89,37 @@ DIFFRACTION_DB_PER_DEGREE = 0.12
 MIN_DISTANCE = 0.25  # m; closer sources are rendered as if at this distance
 RIR_CACHE_SIZE = 128  # RIRs (128 kB each) kept in memory per scene
 _TRAVELLED = SPEED_OF_SOUND * np.arange(RIR_LENGTH) / SAMPLE_RATE  # m of path at each sample
+_STREAM_ONSET = 1.0  # m of path over which an opening's reverberation fades in
+_AIR_ABSORPTION = np.array(pra.parameters.Physics().get_air_absorption()["coeffs"])  # 1/m per band, 20 C
 _ROOM_ARRAYS = ("image_sign", "image_offset", "image_damping", "image_order", "wall_keep")
 
 
-def eyring_t60(volume: float, surface: float, absorption: float) -> float:
-    """Eyring reverberation time in seconds: 0.161 V / (-S ln(1 - absorption))."""
-    return 0.161 * volume / (-surface * np.log1p(-absorption))
+def eyring_t60(volume: float, surface: float, absorption: float | np.ndarray,
+               air: float | np.ndarray = 0.0) -> float | np.ndarray:
+    """Eyring reverberation time in seconds: 0.161 V / (-S ln(1 - absorption) + 4 m V), ``air`` = m in 1/m."""
+    return 0.161 * volume / (-surface * np.log1p(-np.asarray(absorption)) + 4.0 * np.asarray(air) * volume)
 
 
 @dataclass
 class RoomAcoustics:
-    """Per-room precomputation: the box, its Eyring T60 and its image-source lattice.
+    """Per-room precomputation: the box, its Eyring T60 per octave band and its image-source lattice.
 
     Image ``i`` of a source at local position ``s`` (metres from the room's lower corner) lies at
     ``image_sign[i] * s + image_offset[i]``. Images up to ``max_order`` are rendered; those of the
     next order only tell how far the rendered set is complete. ``wall_keep[i, w]`` is False for images
     that coincide with a less reflected one when the source sits on vertical wall ``w`` (west, east,
-    south, north).
+    south, north). Images carry the mid-band (500 Hz - 1 kHz) damping; the late tail decays per band.
     """
 
     room_id: int
     origin: np.ndarray  # (3,) lower corner, m
     dims: np.ndarray  # (3,) box size, m
-    t60: float  # s, Eyring
+    t60: np.ndarray  # (7,) s, Eyring with air absorption, per octave band of materials.OCTAVE_BANDS
     max_order: int
     handover_distance: float  # m; images closer than this (or than EARLY_SPAN past the first) are rendered
     image_sign: np.ndarray  # (n, 3) int8
     image_offset: np.ndarray  # (n, 3) m
-    image_damping: np.ndarray  # (n,) pressure factor of the reflections
+    image_damping: np.ndarray  # (n,) pressure factor of the reflections, mid band
     image_order: np.ndarray  # (n,) number of reflections, up to max_order + 1
     wall_keep: np.ndarray  # (n, 4) bool
 
@@ -107,23 +128,34 @@ class RoomAcoustics:
         """Air volume in m^3."""
         return float(np.prod(self.dims))
 
+    @property
+    def mid_t60(self) -> float:
+        """Reverberation time in s at mid band: the mean of the 500 Hz and 1 kHz bands."""
+        return float(self.t60[list(MID_BANDS)].mean())
 
-def _pra_images(dims: np.ndarray, absorption: float, order: int,
+    @property
+    def absorption_area(self) -> np.ndarray:
+        """(7,) equivalent absorption area in m^2 per band, Sabine's 0.161 V / T60 of the band."""
+        return 0.161 * self.volume / self.t60
+
+
+def _pra_images(dims: np.ndarray, materials: dict[str, pra.Material], order: int,
                 source: np.ndarray) -> tuple[np.ndarray, ...]:
-    """pyroomacoustics images (n, 3), damping (n,), orders (n,) and lattice indices (n, 3), by lattice."""
-    room = pra.ShoeBox(dims, fs=SAMPLE_RATE, max_order=order, materials=pra.Material(absorption))
+    """pyroomacoustics images (n, 3), mid-band damping (n,), orders (n,) and lattice indices (n, 3), by lattice."""
+    room = pra.ShoeBox(dims, fs=SAMPLE_RATE, max_order=order, materials=materials)
     room.add_source(source)
     room.add_microphone(dims / 2)
     room.image_source_model()
     found = room.sources[0]
     by_lattice = np.lexsort(found.orders_xyz)
-    return (found.images[:, by_lattice].T, found.damping[0, by_lattice], found.orders[by_lattice],
+    damping = found.damping[list(MID_BANDS)].mean(axis=0) if len(found.damping) > 1 else found.damping[0]
+    return (found.images[:, by_lattice].T, damping[by_lattice], found.orders[by_lattice],
             found.orders_xyz[:, by_lattice].T)
 
 
-def _completeness_radius(dims: np.ndarray, absorption: float, order: int) -> float:
+def _completeness_radius(dims: np.ndarray, materials: dict[str, pra.Material], order: int) -> float:
     """Distance within which no image above ``order`` lies, for any source and receiver in the box."""
-    _, _, orders, lattice = _pra_images(dims, absorption, order + 1, dims * 0.5)
+    _, _, orders, lattice = _pra_images(dims, materials, order + 1, dims * 0.5)
     cells_between = np.clip(np.abs(lattice[orders == order + 1]) - 1, 0, None) * dims
     return float(np.sqrt((cells_between**2).sum(axis=1)).min())
 
@@ -143,23 +175,29 @@ def _wall_keep(sign: np.ndarray, offset: np.ndarray, orders: np.ndarray, dims: n
     return keep
 
 
-def room_acoustics(room: Room) -> RoomAcoustics:
-    """A room's acoustic precomputation, from pyroomacoustics runs on the box of its wall lines."""
+def room_acoustics(room: Room, objects: Iterable[SceneObject] = ()) -> RoomAcoustics:
+    """A room's acoustic precomputation, from pyroomacoustics runs on the box of its wall lines.
+
+    ``objects`` are the room's furniture: their soft surfaces add absorption (:mod:`savibench.sim.materials`).
+    """
     x0, y0, x1, y1 = room.bounds
     dims = np.array([x1 - x0, y1 - y0, room.height], dtype=float)
-    surface = 2.0 * float(dims[0] * dims[1] + dims[2] * (dims[0] + dims[1]))
+    faces = dict(zip(WALLS, np.repeat(dims[[1, 0, 0]] * dims[[2, 2, 1]], 2), strict=True))
+    absorption = surface_absorption(room, objects)
+    mean_absorption = sum(faces[name] * absorption[name] for name in WALLS) / sum(faces.values())
+    t60 = eyring_t60(float(np.prod(dims)), sum(faces.values()), mean_absorption, _AIR_ABSORPTION)
+    materials = pra_materials(absorption)
     target = (3.0 * float(np.prod(dims)) * EARLY_IMAGES / (4.0 * np.pi)) ** (1 / 3)
     for order in MAX_ORDERS:
-        complete = _completeness_radius(dims, room.absorption, order)
+        complete = _completeness_radius(dims, materials, order)
         if complete >= target:
             break
     first, second = dims * np.array([0.31, 0.43, 0.37]), dims * np.array([0.62, 0.27, 0.71])
-    images, damping, orders, _ = _pra_images(dims, room.absorption, order + 1, first)
-    sign = np.round((_pra_images(dims, room.absorption, order + 1, second)[0] - images) / (second - first))
+    images, damping, orders, _ = _pra_images(dims, materials, order + 1, first)
+    sign = np.round((_pra_images(dims, materials, order + 1, second)[0] - images) / (second - first))
     offset = images - sign * first
-    return RoomAcoustics(room.id, np.array([x0, y0, 0.0]), dims, eyring_t60(float(np.prod(dims)), surface,
-                         room.absorption), order, min(target, complete), sign.astype(np.int8), offset,
-                         damping.astype(np.float64), orders.astype(np.int16),
+    return RoomAcoustics(room.id, np.array([x0, y0, 0.0]), dims, t60, order, min(target, complete),
+                         sign.astype(np.int8), offset, damping.astype(np.float64), orders.astype(np.int16),
                          _wall_keep(sign, offset, orders, dims))
 
 
@@ -172,6 +210,18 @@ class _Emitter:
     loss_db: float  # diffraction loss at the doorways before the last one
     wall: int  # wall of the listener's room the virtual source sits on (west, east, south, north); -1: real
     incoming: np.ndarray | None  # (3,) unit direction of travel into the last opening
+    opening: _Opening | None = None  # the reverberation of the room beyond the last opening; None: real
+
+
+@dataclass
+class _Opening:
+    """The reverberant field of the room beyond an opening of the listener's room (coupled rooms)."""
+
+    door: Doorway  # the opening, in a wall of the listener's room
+    source_room: int  # index of the room holding the source, whose reverberation feeds the chain
+    far_room: int  # index of the room on the opening's far side
+    coupling: np.ndarray  # (7,) energy ratio of the far room's field to the source room's, per band
+    delay_distance: float  # m of path from the source to the opening
 
 
 def _shortest_crossings(start: np.ndarray, end: np.ndarray, doors: list[Doorway]) -> np.ndarray:
@@ -203,21 +253,39 @@ def _bend_degrees(incoming: np.ndarray, outgoing: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip((incoming * outgoing).sum(axis=-1), -1.0, 1.0)))
 
 
-def _unit_tail_energy(inside: np.ndarray, pre_distance: float, room: RoomAcoustics) -> np.ndarray:
+def _unit_tail_energy(inside: np.ndarray, pre_distance: float, room: RoomAcoustics,
+                      t60: float | np.ndarray | None = None) -> np.ndarray:
     """Statistical late energy per metre of path, ``inside`` metres into the room after ``pre_distance``.
 
     Image sources fill space at 4 pi d^2 / V per metre; each carries (1 / (pre + d))^2 and loses
-    energy at the Eyring rate, 13.8 / (c T60) per metre.
+    energy at the Eyring rate, 13.8 / (c T60) per metre. ``t60`` (default the mid band's) may be (7, 1)
+    for one row per band.
     """
     spread = (inside / np.maximum(inside + pre_distance, MIN_DISTANCE)) ** 2
-    return 4 * np.pi / room.volume * spread * np.exp(-13.8 * inside / (SPEED_OF_SOUND * room.t60))
+    t60 = room.mid_t60 if t60 is None else t60
+    return 4 * np.pi / room.volume * spread * np.exp(-13.8 * inside / (SPEED_OF_SOUND * t60))
+
+
+def _solid_angle(door: Doorway, receiver: np.ndarray) -> float:
+    """Solid angle in sr that the opening (a vertical rectangle on its wall line) subtends at ``receiver``.
+
+    The exact rectangle formula: with the receiver's foot on the wall plane as origin, the rectangle
+    [u1, u2] x [z1, z2] at distance D subtends sum of +-atan(u z / (D sqrt(D^2 + u^2 + z^2))) over corners.
+    """
+    along = 0 if door.axis == 0 else 1
+    depth = max(abs(receiver[1 - along] - door.center[1 - along]), 0.05)
+    u = np.array([door.center[along] - door.width / 2, door.center[along] + door.width / 2]) - receiver[along]
+    z = np.array([0.0, door.height]) - receiver[2]
+    corner = np.arctan(np.outer(u, z) / (depth * np.sqrt(depth**2 + u[:, None] ** 2 + z[None] ** 2)))
+    return float(corner[1, 1] - corner[0, 1] - corner[1, 0] + corner[0, 0])
 
 
 def _geometry_key(scene: Scene) -> str:
     """Everything the acoustics depend on, as text: it seeds the tail noise and validates cache entries."""
-    rooms = [[r.id, list(r.bounds), r.height, r.absorption] for r in scene.rooms]
+    rooms = [[r.id, r.type, list(r.bounds), r.height, r.absorption] for r in scene.rooms]
     doors = [[d.id, list(d.rooms), list(d.center), d.axis, d.width, d.height] for d in scene.doorways]
-    return json.dumps({"version": ACOUSTICS_VERSION, "rooms": rooms, "doorways": doors})
+    soft = [[o.category, o.room, list(o.footprint), o.height] for o in scene.objects if o.category in SOFT_FURNITURE]
+    return json.dumps({"version": ACOUSTICS_VERSION, "rooms": rooms, "doorways": doors, "soft_furniture": soft})
 
 
 def acoustics_cache_path(scene: Scene) -> Path:
@@ -235,7 +303,8 @@ class SceneAcoustics:
     def __init__(self, scene: Scene, _entry: tuple[dict[str, np.ndarray], dict] | None = None) -> None:
         self.scene = scene
         if _entry is None:
-            self.rooms = tuple(room_acoustics(room) for room in scene.rooms)
+            self.rooms = tuple(room_acoustics(room, [obj for obj in scene.objects if obj.room == room.id])
+                               for room in scene.rooms)
             self._portal_distance, self._portal_previous = self._portal_graph()
             seed = int.from_bytes(hashlib.sha256(_geometry_key(scene).encode()).digest()[:8], "little")
             self._noise = np.random.default_rng(seed).standard_normal((2, 2 * RIR_LENGTH)).astype(np.float32)
@@ -243,12 +312,14 @@ class SceneAcoustics:
             arrays, meta = _entry
             ends = np.cumsum([0] + [room["images"] for room in meta["rooms"]])
             self.rooms = tuple(RoomAcoustics(
-                room["room_id"], np.array(room["origin"]), np.array(room["dims"]), room["t60"],
+                room["room_id"], np.array(room["origin"]), np.array(room["dims"]), np.array(room["t60"]),
                 room["max_order"], room["handover_distance"], *(arrays[name][lo:hi] for name in _ROOM_ARRAYS))
                 for room, lo, hi in zip(meta["rooms"], ends[:-1], ends[1:], strict=True))
             self._portal_distance = arrays["portal_distance"]
             self._portal_previous = arrays["portal_previous"]
             self._noise = arrays["tail_noise"]
+        # Octave bands of the noise, (7, 2, n): each band of the tail decays at its own rate.
+        self._band_noise = octave_split(self._noise).astype(np.float32)
         self._room_index = {room.id: k for k, room in enumerate(scene.rooms)}
         self._recent: OrderedDict[tuple, np.ndarray] = OrderedDict()
         self._paths: OrderedDict[tuple, tuple] = OrderedDict()
@@ -331,9 +402,26 @@ class SceneAcoustics:
                 exit_door, chain = exits[int(np.argmin(costs))], [entry]
                 while chain[-1] != exit_door:
                     chain.append(int(self._portal_previous[row, exit_door, chain[-1]]))
-                emitters.append(self._virtual_source(source, receiver, [doors[k] for k in reversed(chain)],
-                                                     self.scene.rooms[row]))
+                ordered = [doors[k] for k in reversed(chain)]
+                emitter = self._virtual_source(source, receiver, ordered, self.scene.rooms[row])
+                emitter.opening = self._opening(ordered, source_room, emitter.pre_distance)
+                emitters.append(emitter)
         return emitters
+
+    def _opening(self, chain: list[Doorway], source_room: int, pre_distance: float) -> _Opening:
+        """The far room of ``chain``'s last opening and its coupling to the source's room, per band.
+
+        Coupled-room theory (Kuttruff, *Room Acoustics*, on coupled rooms; Cremer & Mueller): a room
+        fed only through an opening of area S from a room whose diffuse energy density is w settles at
+        w S / A, A its equivalent absorption area. Along a chain the ratios multiply, one per room
+        beyond the source's.
+        """
+        room_id, coupling = source_room, np.ones(len(self.rooms[0].t60))
+        for door in chain[:-1]:
+            room_id = door.rooms[1] if door.rooms[0] == room_id else door.rooms[0]
+            coupling = coupling * door.width * door.height / self.rooms[self._room_index[room_id]].absorption_area
+        return _Opening(chain[-1], self._room_index[source_room], self._room_index[room_id],
+                        np.minimum(coupling, 1.0), pre_distance)
 
     @staticmethod
     def _virtual_source(source: np.ndarray, receiver: np.ndarray, chain: list[Doorway],
@@ -385,23 +473,51 @@ class SceneAcoustics:
     @staticmethod
     def _tail_envelope(emitters: list[_Emitter], handovers: list[float], gains: list[float],
                        room: RoomAcoustics) -> np.ndarray:
-        """(RIR_LENGTH,) amplitude envelope of the late reverberation: the statistical energy of each
-        emitter's share, faded in over its hand-over. Heading-independent, so cached with the path."""
-        weight = np.zeros(RIR_LENGTH)
+        """(7, RIR_LENGTH) amplitude envelope of the late reverberation per octave band: the statistical
+        energy of each emitter's share, decaying at the band's T60, faded in over its hand-over.
+        Heading-independent, so cached with the path."""
+        weight = np.zeros((len(room.t60), RIR_LENGTH))
         for emitter, handover, gain in zip(emitters, handovers, gains, strict=True):
             fade_from = emitter.pre_distance + handover - CROSSFADE_DISTANCE
             begin, end = np.searchsorted(_TRAVELLED, [fade_from, fade_from + CROSSFADE_DISTANCE])
             ramp = np.ones(RIR_LENGTH - begin)
             rising = (_TRAVELLED[begin:end] - fade_from) / CROSSFADE_DISTANCE
             ramp[: end - begin] = np.sin(np.pi / 2 * rising) ** 2
-            energy = _unit_tail_energy(_TRAVELLED[begin:] - emitter.pre_distance, emitter.pre_distance, room)
-            weight[begin:] += gain * energy * ramp * (SPEED_OF_SOUND / SAMPLE_RATE)
+            energy = _unit_tail_energy(_TRAVELLED[begin:] - emitter.pre_distance, emitter.pre_distance, room,
+                                       room.t60[:, None])
+            weight[:, begin:] += gain * energy * ramp * (SPEED_OF_SOUND / SAMPLE_RATE)
         return np.sqrt(weight)
 
     def _tail(self, envelope: np.ndarray, key: tuple) -> np.ndarray:
-        """(2, RIR_LENGTH) late reverberation: scene-fixed noise at an offset drawn from ``key``, under ``envelope``."""
+        """(2, RIR_LENGTH) late reverberation: scene-fixed noise bands at an offset drawn from ``key``,
+        each under its band's ``envelope`` row."""
         start = zlib.crc32(repr(key).encode()) % RIR_LENGTH
-        return self._noise[:, start : start + RIR_LENGTH] * envelope
+        return np.einsum("bet,bt->et", self._band_noise[:, :, start : start + RIR_LENGTH], envelope)
+
+    def _opening_stream(self, opening: _Opening, receiver: np.ndarray, key: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """The far room's reverberation radiated by an opening towards ``receiver``: the unit direction (3,)
+        it arrives from and the rfft (RIR_LENGTH // 2 + 1,) of its pressure, before the head.
+
+        The opening is a window onto the far room's diffuse field, of which it passes the share
+        Omega / 4 pi, Omega the solid angle it subtends at the listener. Per metre of path d that field
+        carries coupling * 4 pi c T_s / (13.8 V_s) * k exp(-k (d - r)), k = 13.8 / (c T_far) per band:
+        the source room's diffuse energy (its integral), moved down the chain and decaying at the far
+        room's rate, from when the direct sound reaches the opening (r: opening to listener).
+        """
+        door = opening.door
+        aim = np.array([*door.center, min(receiver[2], door.height)]) - receiver
+        distance = float(np.linalg.norm(aim))
+        source_room, far_room = self.rooms[opening.source_room], self.rooms[opening.far_room]
+        diffuse = 4 * np.pi * SPEED_OF_SOUND * source_room.t60 / (13.8 * source_room.volume)
+        rate = (13.8 / (SPEED_OF_SOUND * far_room.t60))[:, None]
+        since_emission = np.maximum(_TRAVELLED - distance, opening.delay_distance)  # m, in the far room
+        ramp = np.sin(np.pi / 2 * np.clip((since_emission - opening.delay_distance) / _STREAM_ONSET, 0, 1)) ** 2
+        energy = (_solid_angle(door, receiver) / (4 * np.pi) * (opening.coupling * diffuse)[:, None] * rate
+                  * np.exp(-rate * since_emission) * ramp)
+        start = zlib.crc32(repr((key, door.id)).encode()) % RIR_LENGTH
+        noise = self._band_noise[:, 0, start : start + RIR_LENGTH]
+        pressure = (noise * np.sqrt(energy * (SPEED_OF_SOUND / SAMPLE_RATE))).sum(axis=0)
+        return aim / max(distance, 1e-9), scipy.fft.rfft(pressure).astype(np.complex64)
 
     def _propagation(self, source: np.ndarray, source_room: int, path_key: tuple, node: int) -> tuple:
         """Arrivals from a source to a node's ears and the tail's envelope: shared by the four headings,
@@ -419,7 +535,9 @@ class SceneAcoustics:
         emitters = self._emitters(source, source_room, receiver, listener)
         arrivals = [self._arrivals(emitter, receiver, room) for emitter in emitters]
         envelope = self._tail_envelope(emitters, [a[3] for a in arrivals], [a[4] for a in arrivals], room)
-        paths = (arrivals, envelope)
+        streams = [self._opening_stream(emitter.opening, receiver, path_key) for emitter in emitters
+                   if emitter.opening is not None]
+        paths = (arrivals, envelope, streams)
         self._paths[path_key] = paths
         if len(self._paths) > RIR_CACHE_SIZE:
             self._paths.popitem(last=False)
@@ -436,7 +554,7 @@ class SceneAcoustics:
         if key in self._recent:
             self._recent.move_to_end(key)
             return self._recent[key]
-        arrivals, envelope = self._propagation(source, source_room, key[:-1], node)
+        arrivals, envelope, streams = self._propagation(source, source_room, key[:-1], node)
         response = np.zeros((2, RIR_LENGTH))
         if arrivals:
             columns = list(zip(*arrivals, strict=True))
@@ -445,6 +563,10 @@ class SceneAcoustics:
             response += early_response(directions[audible], delays[audible], amplitude[audible], heading,
                                        RIR_LENGTH)
             response += self._tail(envelope, key)
+        if streams:
+            spectra = sum(spectrum * direction_filters(direction, heading, RIR_LENGTH)
+                          for direction, spectrum in streams)
+            response += scipy.fft.irfft(spectra, n=RIR_LENGTH, axis=1)
         result = response.astype(np.float32)
         result.flags.writeable = False
         self._recent[key] = result

@@ -43,6 +43,7 @@ _PINNA_B = np.array([2.0, 4.0, 7.0, 11.0, 13.0])
 _PINNA_D = np.array([1.0, 0.5, 0.5, 0.5, 0.5])
 _PINNA_RATE = 44100.0  # Hz, the sample rate of the table's delays
 _TAPER_HZ = (7000.0, 8000.0)  # raised-cosine roll-off to Nyquist, so fractional delays ring briefly
+_FILTER_GRID = 512  # samples of the grid the filters of a steady direction are evaluated on
 EARLY_MARGIN = 64  # samples of the early FFT grid kept free around the arrivals
 
 
@@ -179,12 +180,20 @@ def direction_filters(direction: np.ndarray, heading: int, size: int) -> np.ndar
 
     The same ITD, shadow and pinna as :func:`early_response`, on the rfft grid of ``size`` samples: the
     filter a stream from that direction (e.g. the reverberation radiated by an opening) goes through.
+    The filters are smooth in frequency (their responses last under 2 ms), so they are evaluated on a
+    31.25 Hz grid and interpolated.
     """
     angles = head_angles(np.asarray(direction, dtype=float)[None], heading)
-    grid = _frequency_grid(size)
-    omega = 2 * np.pi * np.fft.rfftfreq(size, 1 / SAMPLE_RATE)
+    grid = _frequency_grid(_FILTER_GRID)
+    omega = 2 * np.pi * np.fft.rfftfreq(_FILTER_GRID, 1 / SAMPLE_RATE)
     echo_delays, rho = angles.pinna_echoes()
     pinna = 1.0 + (rho * np.exp(-1j * omega[:, None] * echo_delays[0])).sum(axis=1)
-    filters = [grid.pole * (1 + angles.shadow_alpha(ear_axis)[0] * grid.zero) * pinna
-               * np.exp(-1j * omega * shift * angles.itd[0]) for ear_axis, shift in ((-1.0, 0.5), (1.0, -0.5))]
-    return np.stack(filters).astype(np.complex64)
+    fine = np.fft.rfftfreq(size, 1 / SAMPLE_RATE)
+    filters = np.empty((2, len(fine)), dtype=np.complex64)
+    for row, (ear_axis, shift) in enumerate(((-1.0, 0.5), (1.0, -0.5))):
+        coarse = (grid.pole * (1 + angles.shadow_alpha(ear_axis)[0] * grid.zero) * pinna
+                  * np.exp(-1j * omega * shift * angles.itd[0]))
+        coarse_hz = omega / (2 * np.pi)
+        filters[row].real = np.interp(fine, coarse_hz, coarse.real)
+        filters[row].imag = np.interp(fine, coarse_hz, coarse.imag)
+    return filters
