@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 from test_acoustics import arrival_sample, ears, first_arrival, home
 
+from savibench.bench.reverb import room_reverberation
 from savibench.sim.acoustics import SAMPLE_RATE, SceneAcoustics, binaural_rir
 from savibench.sim.layout import floor_plan_from_rooms
+from savibench.sim.materials import MID_BANDS, OCTAVE_BANDS
 from savibench.sim.scene import scene_from_plan
 
 
@@ -78,3 +80,18 @@ def test_a_livelier_far_room_sends_more_reverberation_through_the_door() -> None
     levels = [late_energy_db(SceneAcoustics(scene).rir(HIDDEN_SOURCE, scene.node_at(*where), 1))[1]
               for scene in (next_rooms("bedroom", door=(6.0, 2.5)), next_rooms("bathroom", door=(6.0, 2.5)))]
     assert levels[1] - levels[0] >= 1.5
+
+
+def test_furnished_rooms_reverberate_like_homes_and_bathrooms_are_livelier(cpu_test_scene) -> None:
+    """Schroeder T60 per room of a generated home: living rooms and bedrooms 0.3-0.6 s at mid band (500 Hz -
+    1 kHz) with 4 kHz at 0.5-0.85 of it, every bathroom above the home's median room. Fails with flat
+    (frequency-independent) absorption: 4 kHz / mid about 1."""
+    measured = room_reverberation(cpu_test_scene)
+    mid = {k: float(t60[list(MID_BANDS)].mean()) for k, (_, t60) in enumerate(measured)}
+    median = np.median(list(mid.values()))
+    for k, (kind, t60) in enumerate(measured):
+        if kind in ("living_room", "bedroom"):
+            assert 0.3 <= mid[k] <= 0.6
+            assert 0.5 <= t60[OCTAVE_BANDS.index(4000)] / mid[k] <= 0.85
+        if kind == "bathroom":
+            assert mid[k] > median

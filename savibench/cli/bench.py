@@ -250,3 +250,28 @@ def descriptor(location: Path = typer.Option(..., "--location", help="Location p
     if json_out is not None:
         json_out.write_text(json.dumps(r, indent=1))
         console.print(f"wrote {json_out}")
+
+
+@app.command()
+def acoustics(split: str = typer.Option("val", "--split", help="Split whose homes are measured."),
+              preset: str = typer.Option("cpu", "--preset", help="Scene preset."),
+              homes: int = typer.Option(None, "--homes", help="Only the first N homes of the split.")) -> None:
+    """Reverberation per room type: Schroeder T60 per octave band, one impulse response per room."""
+    from savibench.bench.reverb import run_reverb_survey
+    from savibench.sim.materials import OCTAVE_BANDS
+
+    _single_thread()
+    with console.status(f"measuring every room of the {preset} {split} homes"):
+        r = run_reverb_survey(split=split, preset=preset, limit=homes)
+    table = Table("room type", "rooms", "T60 mid median (s)", "mid p90 (s)", "4 kHz / mid",
+                  *(f"{band} Hz" if band < 1000 else f"{band // 1000} kHz" for band in OCTAVE_BANDS),
+                  title=f"Schroeder T20 x 3 per octave band, {r['homes']} {preset} {split} homes "
+                  "(mid = mean of 500 Hz and 1 kHz)")
+    rows = list(r["by_type"].items()) + ([("living + bedrooms", r["living_and_bedrooms"])]
+                                         if r["living_and_bedrooms"] else [])
+    for kind, figures in rows:
+        table.add_row(kind, str(figures["rooms"]), f"{figures['mid_median']:.2f}", f"{figures['mid_p90']:.2f}",
+                      f"{figures['ratio_4k']:.2f}", *(f"{value:.2f}" for value in figures["bands"]))
+    console.print(table)
+    livelier, total = r["bathrooms_livelier"]
+    console.print(f"bathrooms livelier than their home's median room: {livelier} of {total}")

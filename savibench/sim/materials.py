@@ -51,7 +51,7 @@ _PLASTER, _TILES, _WINDOW, _CURTAINS = "plasterboard", "ceramic_tiles", "double_
 _RUG, _DRAPES, _SOFT, _COTTON = "carpet_tufted_9m", "curtains_0.2", "fibre_absorber_2", "curtains_cotton_0.5"
 FINISHES: dict[str, Finish] = {
     "living_room": Finish("wood_16mm", ((_PLASTER, 0.85), (_CURTAINS, 0.15)), _PLASTER,
-                          ((_RUG, 0.4), (_DRAPES, 0.3), (_SOFT, 0.12), (_COTTON, 0.2))),
+                          ((_RUG, 0.4), (_DRAPES, 0.25), (_SOFT, 0.04), (_COTTON, 0.3))),
     "bedroom": Finish("wood_16mm", ((_PLASTER, 0.85), (_CURTAINS, 0.15)), _PLASTER,
                       ((_RUG, 0.3), (_DRAPES, 0.2), (_SOFT, 0.08), (_COTTON, 0.15))),
     "dining_room": Finish("wood_16mm", ((_PLASTER, 0.9), (_CURTAINS, 0.1)), _PLASTER,
