@@ -35,6 +35,7 @@ from savibench.errors import SavibenchError, unknown
 from savibench.evaluate import EvalConfig, evaluate
 from savibench.metrics import EPISODE_METRICS, METRICS, PairedDifference, aggregate, episode_metrics, paired_difference
 from savibench.results import load_results
+from savibench.sim.acoustics import ACOUSTICS_VERSION
 from savibench.sim.cache import atomic_write_bytes
 from savibench.sim.presets import GENERATOR_VERSION
 from savibench.sim.scene import Scene
@@ -287,7 +288,20 @@ def _entry(results: dict, stored: str, status: str, detail: str) -> dict:
         "dataset": results["dataset"].get("episodes_hash"), "date": results["date"],
         "submitted": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "generator_version": results["simulator"].get("generator_version"),
+        "acoustics_version": results["simulator"].get("acoustics_version"),
+        "listens": agent_listens(results["agent"]["name"]),
     }
+
+
+def agent_listens(name: str) -> bool | None:
+    """Whether the installed agent ``name`` reads the spectrogram (so its results depend on the acoustics);
+    None when no such agent is installed or it fails to load."""
+    try:
+        cls = get_plugin(name).load()
+    except SavibenchError:
+        return None
+    keys = (*getattr(cls, "observation_keys", ()), *getattr(cls, "optional_observation_keys", ()))
+    return "spectrogram" in keys
 
 
 def _refuse(path: Path, results: dict, mismatches: list[str]) -> SavibenchError:
@@ -348,6 +362,12 @@ def _flags(entry: dict) -> str:
     if made_on != GENERATOR_VERSION:  # an entry from older homes is kept, but never passed off as a current one
         flags.append(f"made on homes {made_on}, not {GENERATOR_VERSION}" if made_on
                      else "homes' generator not recorded")
+    # The board records the acoustics from a2 on; every entry submitted before was made on a1.
+    heard_on = entry.get("acoustics_version", "a1")
+    listens = entry["listens"] if entry.get("listens") is not None else agent_listens(entry["agent"])
+    if heard_on != ACOUSTICS_VERSION and listens is not False:  # what a listening agent heard has changed
+        flags.append(f"{'listens' if listens else 'may listen (agent not installed)'}, made on acoustics "
+                     f"{heard_on}, not {ACOUSTICS_VERSION}")
     # perfect stopping reads on_view_point for the agent; the flag above already says so
     keys = [k for k in entry["privileged_keys"] if not (entry["perfect_stopping"] and k == "on_view_point")]
     if keys:

@@ -95,3 +95,24 @@ def test_furnished_rooms_reverberate_like_homes_and_bathrooms_are_livelier(cpu_t
             assert 0.5 <= t60[OCTAVE_BANDS.index(4000)] / mid[k] <= 0.85
         if kind == "bathroom":
             assert mid[k] > median
+
+
+def test_leaderboard_flags_listening_entries_made_on_older_acoustics() -> None:
+    """A listening agent's entry from acoustics a1 stays on the board but says so; Random, which does not
+    listen, and an entry made on the current acoustics are not flagged. Fails without the flag (checked)."""
+    import json
+    from pathlib import Path
+
+    from savibench.leaderboard import board_markdown
+    from savibench.sim.acoustics import ACOUSTICS_VERSION
+
+    shipped = {e["agent"]: e for e in json.loads((Path(__file__).parents[1] / "leaderboards" / "unheard.json")
+                                                 .read_text())["entries"]}
+    heard_before = dict(shipped["gan"], listens=True)  # boards before a2 did not record the acoustics: a1
+    heard_now = dict(shipped["gan"], agent="later", listens=True, acoustics_version=ACOUSTICS_VERSION)
+    deaf = {k: v for k, v in shipped["random"].items() if k not in ("listens", "acoustics_version")}
+    table = board_markdown({"task": "unheard", "entries": [heard_before, heard_now, deaf]})
+    rows = {line.split(" | ")[1].split()[0]: line for line in table.splitlines() if line.startswith("| ")}
+    assert f"listens, made on acoustics a1, not {ACOUSTICS_VERSION}" in rows["gan"]
+    assert "made on acoustics" not in rows["later"]
+    assert "made on acoustics" not in rows["random+perfect-stopping"]  # found installed, reads no spectrogram
