@@ -51,6 +51,7 @@ Pressure is normalised to 1 at 1 m in free field.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import zlib
@@ -91,6 +92,7 @@ RIR_CACHE_SIZE = 128  # RIRs (128 kB each) kept in memory per scene
 _TRAVELLED = SPEED_OF_SOUND * np.arange(RIR_LENGTH) / SAMPLE_RATE  # m of path at each sample
 _STREAM_ONSET = 1.0  # m of path over which an opening's reverberation fades in
 _AIR_ABSORPTION = np.array(pra.parameters.Physics().get_air_absorption()["coeffs"])  # 1/m per band, 20 C
+_PLACEHOLDER_MATERIAL = pra.Material(0.2)  # for pyroomacoustics runs that only read the image lattice
 _ROOM_ARRAYS = ("image_sign", "image_offset", "image_damping", "image_order", "wall_keep")
 
 
@@ -139,9 +141,14 @@ class RoomAcoustics:
         return 0.161 * self.volume / self.t60
 
 
-def _pra_images(dims: np.ndarray, materials: dict[str, pra.Material], order: int,
-                source: np.ndarray) -> tuple[np.ndarray, ...]:
-    """pyroomacoustics images (n, 3), mid-band damping (n,), orders (n,) and lattice indices (n, 3), by lattice."""
+def _pra_images(dims: np.ndarray, order: int, source: np.ndarray,
+                materials: dict[str, pra.Material] | None = None) -> tuple[np.ndarray, ...]:
+    """pyroomacoustics images (n, 3), mid-band damping (n,), orders (n,) and lattice indices (n, 3), by lattice.
+
+    Without ``materials`` only the geometry is meant (the damping is of a placeholder absorption): the
+    lattice does not depend on the walls' materials, and one band is cheaper to set up than seven.
+    """
+    materials = materials if materials is not None else _PLACEHOLDER_MATERIAL
     room = pra.ShoeBox(dims, fs=SAMPLE_RATE, max_order=order, materials=materials)
     room.add_source(source)
     room.add_microphone(dims / 2)
@@ -153,9 +160,9 @@ def _pra_images(dims: np.ndarray, materials: dict[str, pra.Material], order: int
             found.orders_xyz[:, by_lattice].T)
 
 
-def _completeness_radius(dims: np.ndarray, materials: dict[str, pra.Material], order: int) -> float:
+def _completeness_radius(dims: np.ndarray, order: int) -> float:
     """Distance within which no image above ``order`` lies, for any source and receiver in the box."""
-    _, _, orders, lattice = _pra_images(dims, materials, order + 1, dims * 0.5)
+    _, _, orders, lattice = _pra_images(dims, order + 1, dims * 0.5)
     cells_between = np.clip(np.abs(lattice[orders == order + 1]) - 1, 0, None) * dims
     return float(np.sqrt((cells_between**2).sum(axis=1)).min())
 
@@ -186,15 +193,14 @@ def room_acoustics(room: Room, objects: Iterable[SceneObject] = ()) -> RoomAcous
     absorption = surface_absorption(room, objects)
     mean_absorption = sum(faces[name] * absorption[name] for name in WALLS) / sum(faces.values())
     t60 = eyring_t60(float(np.prod(dims)), sum(faces.values()), mean_absorption, _AIR_ABSORPTION)
-    materials = pra_materials(absorption)
     target = (3.0 * float(np.prod(dims)) * EARLY_IMAGES / (4.0 * np.pi)) ** (1 / 3)
     for order in MAX_ORDERS:
-        complete = _completeness_radius(dims, materials, order)
+        complete = _completeness_radius(dims, order)
         if complete >= target:
             break
     first, second = dims * np.array([0.31, 0.43, 0.37]), dims * np.array([0.62, 0.27, 0.71])
-    images, damping, orders, _ = _pra_images(dims, materials, order + 1, first)
-    sign = np.round((_pra_images(dims, materials, order + 1, second)[0] - images) / (second - first))
+    images, damping, orders, _ = _pra_images(dims, order + 1, first, pra_materials(absorption))
+    sign = np.round((_pra_images(dims, order + 1, second)[0] - images) / (second - first))
     offset = images - sign * first
     return RoomAcoustics(room.id, np.array([x0, y0, 0.0]), dims, t60, order, min(target, complete),
                          sign.astype(np.int8), offset, damping.astype(np.float64), orders.astype(np.int16),
@@ -291,6 +297,17 @@ def _geometry_key(scene: Scene) -> str:
 def acoustics_cache_path(scene: Scene) -> Path:
     """Default cache entry of a scene's acoustics, keyed by its content hash and :data:`ACOUSTICS_VERSION`."""
     return cache_dir() / "acoustics" / ACOUSTICS_VERSION / f"{scene.content_hash}.npz"
+
+
+@functools.lru_cache(maxsize=48)
+def _band_decay_cached(rate: tuple[float, ...]) -> np.ndarray:
+    return np.exp(-np.outer(rate, _TRAVELLED)).astype(np.float32)
+
+
+def _band_decay(rate: np.ndarray) -> np.ndarray:
+    """(7, RIR_LENGTH) float32 exp(-k_b d) at every sample's path length d, for per-metre rates ``rate``;
+    cached (the rates are a room's, or half of them for amplitudes)."""
+    return _band_decay_cached(tuple(float(value) for value in rate))
 
 
 class SceneAcoustics:
@@ -473,26 +490,36 @@ class SceneAcoustics:
     @staticmethod
     def _tail_envelope(emitters: list[_Emitter], handovers: list[float], gains: list[float],
                        room: RoomAcoustics) -> np.ndarray:
-        """(7, RIR_LENGTH) amplitude envelope of the late reverberation per octave band: the statistical
-        energy of each emitter's share, decaying at the band's T60, faded in over its hand-over.
-        Heading-independent, so cached with the path."""
-        weight = np.zeros((len(room.t60), RIR_LENGTH))
-        for emitter, handover, gain in zip(emitters, handovers, gains, strict=True):
+        """(7, RIR_LENGTH) float32 amplitude envelope of the late reverberation per octave band: the
+        statistical energy of each emitter's share, decaying at the band's T60, faded in over its
+        hand-over. Heading-independent, so cached with the path.
+
+        Band b of emitter e decays as exp(-k_b (d - pre_e)) = exp(-k_b d) exp(k_b pre_e), so the sum over
+        emitters is one product of a (bands, emitters) matrix with the emitters' band-free shapes.
+        """
+        rate = 13.8 / (SPEED_OF_SOUND * room.t60)  # per metre of path, per band
+        shapes = np.zeros((len(emitters), RIR_LENGTH), dtype=np.float32)
+        for row, (emitter, handover, gain) in enumerate(zip(emitters, handovers, gains, strict=True)):
             fade_from = emitter.pre_distance + handover - CROSSFADE_DISTANCE
             begin, end = np.searchsorted(_TRAVELLED, [fade_from, fade_from + CROSSFADE_DISTANCE])
             ramp = np.ones(RIR_LENGTH - begin)
             rising = (_TRAVELLED[begin:end] - fade_from) / CROSSFADE_DISTANCE
             ramp[: end - begin] = np.sin(np.pi / 2 * rising) ** 2
-            energy = _unit_tail_energy(_TRAVELLED[begin:] - emitter.pre_distance, emitter.pre_distance, room,
-                                       room.t60[:, None])
-            weight[:, begin:] += gain * energy * ramp * (SPEED_OF_SOUND / SAMPLE_RATE)
-        return np.sqrt(weight)
+            inside = _TRAVELLED[begin:] - emitter.pre_distance
+            spread = (inside / np.maximum(inside + emitter.pre_distance, MIN_DISTANCE)) ** 2
+            shapes[row, begin:] = gain * 4 * np.pi / room.volume * spread * ramp * (SPEED_OF_SOUND / SAMPLE_RATE)
+        pre = np.array([emitter.pre_distance for emitter in emitters])
+        weights = np.exp(np.outer(rate, pre)).astype(np.float32) @ shapes
+        return np.sqrt(weights * _band_decay(rate))
 
     def _tail(self, envelope: np.ndarray, key: tuple) -> np.ndarray:
         """(2, RIR_LENGTH) late reverberation: scene-fixed noise bands at an offset drawn from ``key``,
         each under its band's ``envelope`` row."""
         start = zlib.crc32(repr(key).encode()) % RIR_LENGTH
-        return np.einsum("bet,bt->et", self._band_noise[:, :, start : start + RIR_LENGTH], envelope)
+        tail = np.zeros((2, RIR_LENGTH), dtype=np.float32)
+        for band, level in zip(self._band_noise[:, :, start : start + RIR_LENGTH], envelope, strict=True):
+            tail += band * level
+        return tail
 
     def _opening_stream(self, opening: _Opening, receiver: np.ndarray, key: tuple) -> tuple[np.ndarray, np.ndarray]:
         """The far room's reverberation radiated by an opening towards ``receiver``: the unit direction (3,)
@@ -509,14 +536,17 @@ class SceneAcoustics:
         distance = float(np.linalg.norm(aim))
         source_room, far_room = self.rooms[opening.source_room], self.rooms[opening.far_room]
         diffuse = 4 * np.pi * SPEED_OF_SOUND * source_room.t60 / (13.8 * source_room.volume)
-        rate = (13.8 / (SPEED_OF_SOUND * far_room.t60))[:, None]
-        since_emission = np.maximum(_TRAVELLED - distance, opening.delay_distance)  # m, in the far room
-        ramp = np.sin(np.pi / 2 * np.clip((since_emission - opening.delay_distance) / _STREAM_ONSET, 0, 1)) ** 2
-        energy = (_solid_angle(door, receiver) / (4 * np.pi) * (opening.coupling * diffuse)[:, None] * rate
-                  * np.exp(-rate * since_emission) * ramp)
+        rate = 13.8 / (SPEED_OF_SOUND * far_room.t60)
+        share = _solid_angle(door, receiver) / (4 * np.pi)
+        level = np.sqrt(share * opening.coupling * diffuse * rate * (SPEED_OF_SOUND / SAMPLE_RATE))
+        # Amplitude exp(-k (d - r) / 2) from the room's table of exp(-k d / 2), silent before the onset.
+        level *= np.exp(0.5 * rate * distance)
+        onset = np.sin(np.pi / 2 * np.clip((_TRAVELLED - distance - opening.delay_distance) / _STREAM_ONSET, 0, 1))
+        first = int(np.searchsorted(_TRAVELLED, distance + opening.delay_distance))
         start = zlib.crc32(repr((key, door.id)).encode()) % RIR_LENGTH
-        noise = self._band_noise[:, 0, start : start + RIR_LENGTH]
-        pressure = (noise * np.sqrt(energy * (SPEED_OF_SOUND / SAMPLE_RATE))).sum(axis=0)
+        noise = self._band_noise[:, 0, start + first : start + RIR_LENGTH]
+        pressure = np.zeros(RIR_LENGTH, dtype=np.float32)
+        pressure[first:] = (level.astype(np.float32) @ (noise * _band_decay(0.5 * rate)[:, first:])) * onset[first:]
         return aim / max(distance, 1e-9), scipy.fft.rfft(pressure).astype(np.complex64)
 
     def _propagation(self, source: np.ndarray, source_room: int, path_key: tuple, node: int) -> tuple:

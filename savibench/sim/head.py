@@ -181,19 +181,19 @@ def direction_filters(direction: np.ndarray, heading: int, size: int) -> np.ndar
     The same ITD, shadow and pinna as :func:`early_response`, on the rfft grid of ``size`` samples: the
     filter a stream from that direction (e.g. the reverberation radiated by an opening) goes through.
     The filters are smooth in frequency (their responses last under 2 ms), so they are evaluated on a
-    31.25 Hz grid and interpolated.
+    31.25 Hz grid and interpolated exactly through their 32 ms impulse responses.
     """
     angles = head_angles(np.asarray(direction, dtype=float)[None], heading)
     grid = _frequency_grid(_FILTER_GRID)
     omega = 2 * np.pi * np.fft.rfftfreq(_FILTER_GRID, 1 / SAMPLE_RATE)
     echo_delays, rho = angles.pinna_echoes()
     pinna = 1.0 + (rho * np.exp(-1j * omega[:, None] * echo_delays[0])).sum(axis=1)
-    fine = np.fft.rfftfreq(size, 1 / SAMPLE_RATE)
-    filters = np.empty((2, len(fine)), dtype=np.complex64)
-    for row, (ear_axis, shift) in enumerate(((-1.0, 0.5), (1.0, -0.5))):
-        coarse = (grid.pole * (1 + angles.shadow_alpha(ear_axis)[0] * grid.zero) * pinna
-                  * np.exp(-1j * omega * shift * angles.itd[0]))
-        coarse_hz = omega / (2 * np.pi)
-        filters[row].real = np.interp(fine, coarse_hz, coarse.real)
-        filters[row].imag = np.interp(fine, coarse_hz, coarse.imag)
-    return filters
+    coarse = np.stack([grid.pole * (1 + angles.shadow_alpha(ear_axis)[0] * grid.zero) * pinna
+                       * np.exp(-1j * omega * shift * angles.itd[0]) for ear_axis, shift in ((-1.0, 0.5), (1.0, -0.5))])
+    # Band-limited interpolation: the short impulse responses, zero-padded around time 0 (the leading
+    # ear's negative delay stays at the circular end), transformed on the fine grid.
+    taps = scipy.fft.irfft(coarse, n=_FILTER_GRID, axis=1).astype(np.float32)
+    padded = np.zeros((2, size), dtype=np.float32)
+    half = _FILTER_GRID // 2
+    padded[:, :half], padded[:, size - half :] = taps[:, :half], taps[:, half:]
+    return scipy.fft.rfft(padded, axis=1).astype(np.complex64)
