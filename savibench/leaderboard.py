@@ -26,7 +26,7 @@ from pathlib import Path
 
 from rich.table import Table
 
-from savibench.agents import get_plugin
+from savibench.agents import find_agents, get_plugin
 from savibench.envs.audionav import make_batch
 from savibench.envs.core import NavigationBatch
 from savibench.envs.runtime import TaskRuntime
@@ -296,9 +296,12 @@ def _entry(results: dict, stored: str, status: str, detail: str) -> dict:
 def agent_listens(name: str) -> bool | None:
     """Whether the installed agent ``name`` reads the spectrogram (so its results depend on the acoustics);
     None when no such agent is installed or it fails to load."""
+    plugin = find_agents().get(name)
+    if plugin is None:
+        return None
     try:
-        cls = get_plugin(name).load()
-    except SavibenchError:
+        cls = plugin.load()
+    except SavibenchError:  # installed but broken: say nothing rather than guess
         return None
     keys = (*getattr(cls, "observation_keys", ()), *getattr(cls, "optional_observation_keys", ()))
     return "spectrogram" in keys
