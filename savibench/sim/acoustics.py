@@ -70,7 +70,15 @@ from scipy.sparse.csgraph import shortest_path
 from savibench.errors import SavibenchError
 from savibench.sim.cache import cache_dir, load_entry, save_entry
 from savibench.sim.head import EARLY_MARGIN, SAMPLE_RATE, SPEED_OF_SOUND, direction_filters, early_response
-from savibench.sim.materials import MID_BANDS, SOFT_FURNITURE, WALLS, octave_split, pra_materials, surface_absorption
+from savibench.sim.materials import (
+    MID_BANDS,
+    SOFT_FURNITURE,
+    WALLS,
+    octave_split,
+    pra_materials,
+    surface_absorption,
+    table_key,
+)
 from savibench.sim.types import EAR_HEIGHT, Doorway, Room, SceneObject
 
 if TYPE_CHECKING:
@@ -91,7 +99,7 @@ MIN_DISTANCE = 0.25  # m; closer sources are rendered as if at this distance
 RIR_CACHE_SIZE = 128  # RIRs (128 kB each) kept in memory per scene
 _TRAVELLED = SPEED_OF_SOUND * np.arange(RIR_LENGTH) / SAMPLE_RATE  # m of path at each sample
 _STREAM_ONSET = 1.0  # m of path over which an opening's reverberation fades in
-_AIR_ABSORPTION = np.array(pra.parameters.Physics().get_air_absorption()["coeffs"])  # 1/m per band, 20 C
+_AIR_ABSORPTION = np.array(pra.parameters.Physics().get_air_absorption()["coeffs"])  # energy, 1/m per band (Vorlaender)
 _PLACEHOLDER_MATERIAL = pra.Material(0.2)  # for pyroomacoustics runs that only read the image lattice
 _ROOM_ARRAYS = ("image_sign", "image_offset", "image_damping", "image_order", "wall_keep")
 
@@ -291,7 +299,8 @@ def _geometry_key(scene: Scene) -> str:
     rooms = [[r.id, r.type, list(r.bounds), r.height, r.absorption] for r in scene.rooms]
     doors = [[d.id, list(d.rooms), list(d.center), d.axis, d.width, d.height] for d in scene.doorways]
     soft = [[o.category, o.room, list(o.footprint), o.height] for o in scene.objects if o.category in SOFT_FURNITURE]
-    return json.dumps({"version": ACOUSTICS_VERSION, "rooms": rooms, "doorways": doors, "soft_furniture": soft})
+    return json.dumps({"version": ACOUSTICS_VERSION, "rooms": rooms, "doorways": doors, "soft_furniture": soft,
+                       "materials": table_key()})
 
 
 def acoustics_cache_path(scene: Scene) -> Path:

@@ -5,10 +5,11 @@ carpeted or stone floors, curtained windows in living rooms and bedrooms), and i
 equivalent absorption area: beds, sofas, armchairs, cushions, clothes and towels, each its exposed
 area (top plus the half of its sides that faces the room) times the coefficient of its material.
 The number the layout draws per room (``Room.absorption``, 0.1-0.35 in generated homes) is read as a
-furnishing factor from 0 to 1 that scales what the objects leave out: rugs, shelves of books, throws.
+furnishing factor f from 0 to 1, and what the objects leave out (rugs, drapes, throws, shelves of books)
+is (0.5 + f) times a room type's typical amount, so homes differ in how furnished they are.
 
 Every coefficient is a named entry of the table of typical absorption coefficients in Vorlaender,
-*Auralization* (Springer, 2008), Appendix A, as pyroomacoustics ships it (``pra.materials_data``);
+*Auralization* (Springer, 2008), its annex, as pyroomacoustics ships it (``pra.materials_data``);
 entries tabulated only up to 4 kHz keep their 4 kHz value at 8 kHz. The furniture is absorption
 only: it is left out of the acoustic geometry (see :mod:`savibench.sim.acoustics`), and its area is
 spread over the room's six surfaces so that the image sources and the Eyring decay both see the
@@ -20,6 +21,7 @@ impulse response (pyroomacoustics' octave filter bank and ``measure_rt60``), T20
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -44,7 +46,7 @@ class Finish:
     floor: str
     walls: tuple[tuple[str, float], ...]  # (material, share of the wall area); shares sum to 1
     ceiling: str
-    extras: tuple[tuple[str, float], ...] = ()  # (material, m^2 per m^2 of floor) at furnishing factor 1
+    extras: tuple[tuple[str, float], ...] = ()  # (material, m^2 per m^2 of floor), typical amount
 
 
 _PLASTER, _TILES, _WINDOW, _CURTAINS = "plasterboard", "ceramic_tiles", "double_glazing_30mm", "curtains_0.2"
@@ -75,6 +77,11 @@ SOFT_FURNITURE: dict[str, str] = {
     "bed": _UPHOLSTERY, "sofa": _UPHOLSTERY, "seating": _UPHOLSTERY, "cushion": _UPHOLSTERY,
     "clothes": "curtains_cotton_0.5", "towel": "curtains_cotton_0.5",
 }  # fmt: skip
+
+
+def table_key() -> list:
+    """The finishes and soft-furniture materials as plain lists: part of what an acoustics cache entry is valid for."""
+    return [[kind, dataclasses.astuple(finish)] for kind, finish in FINISHES.items()] + sorted(SOFT_FURNITURE.items())
 
 
 @functools.cache
