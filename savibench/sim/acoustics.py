@@ -27,7 +27,8 @@ The model, as game and VR audio engines build it:
   opening's direction through the head model, starting when the direct sound reaches the listener
   through that opening. It is rendered as scene-fixed noise under that envelope, apart from the tail's.
   The share this radiation adds to the listener room's own diffuse field is left out.
-* **The late tail** is noise, decorrelated between the ears and fixed by the scene, under the
+* **The late tail** is noise, decorrelated between the ears, fixed by the scene and the same for the
+  four headings at a node (a diffuse field does not change as the head turns), under the
   statistical image-source envelope: energy 4 pi c / V * exp(-13.8 t / T60) per unit time, per octave
   band with the band's Eyring T60 (with air absorption) of the listener's room, scaled to the energy of
   the images in the last ``MATCH_DISTANCE`` before the hand-over. Early images fade out and the tail
@@ -559,11 +560,11 @@ class SceneAcoustics:
         return aim / max(distance, 1e-9), scipy.fft.rfft(pressure).astype(np.complex64)
 
     def _propagation(self, source: np.ndarray, source_room: int, path_key: tuple, node: int) -> tuple:
-        """Arrivals from a source to a node's ears and the tail's envelope: shared by the four headings,
-        LRU-cached.
+        """Arrivals from a source to a node's ears, the rendered late tail and the openings' streams: shared
+        by the four headings, LRU-cached.
 
-        Only the binaural rendering and the tail's decorrelated noise depend on the heading, so a
-        turn in place reuses the geometry.
+        Only the binaural rendering of the arrivals and streams depends on the heading, so a turn in
+        place reuses the geometry and the diffuse tail.
         """
         if path_key in self._paths:
             self._paths.move_to_end(path_key)
@@ -574,9 +575,11 @@ class SceneAcoustics:
         emitters = self._emitters(source, source_room, receiver, listener)
         arrivals = [self._arrivals(emitter, receiver, room) for emitter in emitters]
         envelope = self._tail_envelope(emitters, [a[3] for a in arrivals], [a[4] for a in arrivals], room)
+        # The diffuse tail does not depend on where the head faces: one rendering serves the four headings.
+        tail = self._tail(envelope, path_key) if arrivals else None
         streams = [self._opening_stream(emitter.opening, receiver, path_key) for emitter in emitters
                    if emitter.opening is not None]
-        paths = (arrivals, envelope, streams)
+        paths = (arrivals, tail, streams)
         self._paths[path_key] = paths
         if len(self._paths) > RIR_CACHE_SIZE:
             self._paths.popitem(last=False)
@@ -593,7 +596,7 @@ class SceneAcoustics:
         if key in self._recent:
             self._recent.move_to_end(key)
             return self._recent[key]
-        arrivals, envelope, streams = self._propagation(source, source_room, key[:-1], node)
+        arrivals, tail, streams = self._propagation(source, source_room, key[:-1], node)
         response = np.zeros((2, RIR_LENGTH))
         if arrivals:
             columns = list(zip(*arrivals, strict=True))
@@ -601,7 +604,7 @@ class SceneAcoustics:
             audible = delays < (RIR_LENGTH - EARLY_MARGIN) / SAMPLE_RATE
             response += early_response(directions[audible], delays[audible], amplitude[audible], heading,
                                        RIR_LENGTH)
-            response += self._tail(envelope, key)
+            response += tail
         if streams:
             spectra = sum(spectrum * direction_filters(direction, heading, RIR_LENGTH)
                           for direction, spectrum in streams)
