@@ -64,8 +64,8 @@ HIDDEN_SOURCE = (10.5, 5.5, 1.2)  # in the far room's corner, out of sight throu
 @pytest.mark.parametrize("where", [(3.5, 2.5), (2.5, 4.5)])
 def test_a_3_m_opening_passes_about_three_times_the_reverberation_of_a_1_m_door(where) -> None:
     """The far room's reverberation comes through in proportion to the solid angle of the opening: 3 m x 3 m
-    against 1 m x 2.1 m gives 10 log10(3) +- 3 dB of late energy (measured 4.4 and 3.1 dB). Fails with the
-    openings' reverberation off (0.2 and -1.4 dB) or with a solid angle that ignores the opening (0.3, -0.6)."""
+    against 1 m x 2.1 m gives 10 log10(3) +- 3 dB of late energy (measured 4.2 and 3.3 dB). Fails with the
+    openings' reverberation off (-0.2 and -1.0 dB) or with a solid angle that ignores the opening (0.0, -0.5)."""
     door, opening = next_rooms(door=(6.0, 2.5)), next_rooms(opening=(6.0, 2.5, 3))
     levels = [late_energy_db(SceneAcoustics(scene).rir(HIDDEN_SOURCE, scene.node_at(*where), 1))
               for scene in (door, opening)]
@@ -74,8 +74,8 @@ def test_a_3_m_opening_passes_about_three_times_the_reverberation_of_a_1_m_door(
 
 
 def test_a_livelier_far_room_sends_more_reverberation_through_the_door() -> None:
-    """A tiled bathroom beyond the door instead of a bedroom: +2.6 dB of late energy at the ear facing the door
-    (the listener's own room unchanged). Fails (+0.35 dB) with the openings' reverberation off."""
+    """A tiled bathroom beyond the door instead of a bedroom: +2.8 dB of late energy at the ear facing the door
+    (the listener's own room unchanged). Fails (-0.1 dB) with the openings' reverberation off."""
     where = (3.5, 2.5)  # facing +y, the door on the x = 6 wall is to the right
     levels = [late_energy_db(SceneAcoustics(scene).rir(HIDDEN_SOURCE, scene.node_at(*where), 1))[1]
               for scene in (next_rooms("bedroom", door=(6.0, 2.5)), next_rooms("bathroom", door=(6.0, 2.5)))]
