@@ -4,7 +4,9 @@ Two episode mixes: the ``unheard`` task's episodes as they are (the sound lasts 
 of a long episode are silent), and the same episodes with the sound on for every step. Random
 actions never STOP, so episodes end by truncation at 500 steps and are restarted (autoreset), as in
 training. The mix is timed over whole episodes (a multiple of 500 steps), so its sounding share is
-the task's own; the all-sounding case is timed for a fixed number of steps.
+the task's own; the all-sounding case is timed for a fixed number of steps. The vector env is timed without the
+profiler (whose overhead falls unevenly on many small calls), as the median of a few rounds, and
+profiled in a separate run of the same length to say where the time goes.
 """
 
 from __future__ import annotations
@@ -42,22 +44,32 @@ def _time_single(runtime: TaskRuntime, steps: int, rng: np.random.Generator) -> 
 
 
 def _time_vector(runtime: TaskRuntime, num_envs: int, steps: int, rng: np.random.Generator,
-                 profile: cProfile.Profile | None = None) -> float:
+                 rounds: int = 1, profile: cProfile.Profile | None = None) -> float:
+    """Median steps/s of a fresh vector env over ``rounds`` runs of ``steps`` steps (one run, profiled,
+    with ``profile``)."""
     env = BatchedAudioNavEnv(num_envs=num_envs, runtime=runtime)
     env.reset(seed=0)
-    if profile:
-        profile.enable()
-    start = time.perf_counter()
-    for _ in range(steps):
-        env.step(rng.integers(1, 4, size=num_envs))
-    elapsed = time.perf_counter() - start
-    if profile:
-        profile.disable()
-    return steps * num_envs / elapsed
+    rates = []
+    for _ in range(rounds):
+        if profile:
+            profile.enable()
+        start = time.perf_counter()
+        for _ in range(steps):
+            env.step(rng.integers(1, 4, size=num_envs))
+        elapsed = time.perf_counter() - start
+        if profile:
+            profile.disable()
+        rates.append(steps * num_envs / elapsed)
+    return float(np.median(rates))
 
 
-def run_env_bench(num_envs: int = 64, sounding_steps: int = 640, episodes: int = 200) -> dict:
-    """Steps/s for single and vector env in both mixes, peak memory, and the vector profile's top entries."""
+def run_env_bench(num_envs: int = 64, sounding_steps: int = 640, episodes: int = 200, rounds: int = 3) -> dict:
+    """Steps/s for single and vector env in both mixes, peak memory, and where the vector env's time goes.
+
+    ``top`` holds the functions with the most own time per mix; ``stages`` the shares of the sounding
+    step's stages (acoustics: the RIRs; convolution: the received windows without the acoustics;
+    spectrogram; the rest of the env step).
+    """
     rng = np.random.default_rng(0)
     rows = {}
     profiles = {}
@@ -68,12 +80,37 @@ def run_env_bench(num_envs: int = 64, sounding_steps: int = 640, episodes: int =
         single_steps = 4 * max_steps if mix == "mix" else sounding_steps
         rows[f"single_{mix}"] = _time_single(runtime, single_steps, rng)
         vector_steps = max_steps if mix == "mix" else max(2, sounding_steps // num_envs)
+        rows[f"vector_{mix}"] = _time_vector(runtime, num_envs, vector_steps, rng, rounds)
         profiles[mix] = cProfile.Profile()
-        rows[f"vector_{mix}"] = _time_vector(runtime, num_envs, vector_steps, rng, profiles[mix])
+        _time_vector(runtime, num_envs, vector_steps, rng, profile=profiles[mix])
     rows["peak_memory_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     rows["num_envs"] = num_envs
     rows["top"] = {mix: _top(p) for mix, p in profiles.items()}
+    rows["stages"] = _stages(profiles["sounding"])
     return rows
+
+
+_STAGES = {  # (module path suffix, function) whose cumulative time is a stage of the sounding step
+    "acoustics": ("envs/runtime.py", "rir"),
+    "received": ("sim/audio.py", "received"),
+    "spectrogram": ("sim/audio.py", "spectrogram"),
+}
+
+
+def _stages(profile: cProfile.Profile) -> dict[str, float]:
+    """Shares of the profiled time: acoustics, convolution (received windows less the acoustics),
+    spectrogram and the rest of the env step."""
+    stats = pstats.Stats(profile)
+    total = sum(v[2] for v in stats.stats.values()) or 1.0
+    cumulative = dict.fromkeys(_STAGES, 0.0)
+    for (filename, _, function), (_, _, _, seconds, _) in stats.stats.items():
+        for stage, (suffix, name) in _STAGES.items():
+            if function == name and filename.replace("\\", "/").endswith(suffix):
+                cumulative[stage] += seconds
+    shares = {"acoustics": cumulative["acoustics"], "convolution": cumulative["received"] - cumulative["acoustics"],
+              "spectrogram": cumulative["spectrogram"]}
+    shares["env and rest"] = total - sum(shares.values())
+    return {stage: seconds / total for stage, seconds in shares.items()}
 
 
 def _top(profile: cProfile.Profile, count: int = 6) -> list[tuple[str, float]]:

@@ -93,6 +93,8 @@ def env(envs: int = typer.Option(64, "--envs", help="Episodes in the vector env.
     console.print(table)
     for mix, top in r["top"].items():
         console.print(f"where the vector {mix} time goes: " + ", ".join(f"{name} {share:.0%}" for name, share in top))
+    stages = ", ".join(f"{name} {share:.0%}" for name, share in r["stages"].items())
+    console.print(f"vector sounding step by stage: {stages}")
 
 
 @app.command()
