@@ -17,13 +17,18 @@ librosa + scikit-image to a relative 1e-4.
 
 :class:`AudioRenderer` is the batched, cached form an environment holds: clips are registered once,
 RIRs come from a callable, and FFTs of RIRs and of clip segments are kept in LRU caches.
+
+The FFTs run through ``torch.fft`` (Intel MKL in the CPU wheels), about twice as fast as
+``scipy.fft``'s pocketfft on these sizes, on ``workers`` threads (default 1); its results do not depend
+on the thread count or on the arrays' alignment, so the same inputs give the same observations.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections import OrderedDict
-from collections.abc import Callable, Hashable, Sequence
+from collections.abc import Callable, Hashable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,11 +60,40 @@ _HANN = scipy.signal.get_window("hann", WIN_LENGTH, fftbins=True).astype(np.floa
 _LENGTH_QUANTUM = SAMPLE_RATE // 10
 
 
+@contextlib.contextmanager
+def _fft_threads(workers: int) -> Iterator[object]:
+    """``torch`` with its intra-op threads set to ``workers`` for the FFTs inside, then restored."""
+    import torch
+
+    if workers < 1:
+        raise SavibenchError(f"workers={workers}: the FFTs need at least 1 thread.")
+    previous = torch.get_num_threads()
+    if previous != workers:
+        torch.set_num_threads(workers)
+    try:
+        yield torch
+    finally:
+        if previous != workers:
+            torch.set_num_threads(previous)
+
+
+def _rfft(signal: np.ndarray, workers: int) -> np.ndarray:
+    """Real FFT along the last axis of a writable float32 array: complex64."""
+    with _fft_threads(workers) as torch:
+        return torch.fft.rfft(torch.from_numpy(signal), dim=-1).numpy()
+
+
+def _irfft(spectrum: np.ndarray, size: int, workers: int) -> np.ndarray:
+    """Inverse of :func:`_rfft` for signals of ``size`` samples: float32."""
+    with _fft_threads(workers) as torch:
+        return torch.fft.irfft(torch.from_numpy(spectrum), n=size, dim=-1).numpy()
+
+
 def spectrogram(audio: np.ndarray, workers: int = 1) -> np.ndarray:
     """Binaural 1-s windows ``(..., 2, 16000)`` -> log-magnitude spectrograms ``(..., 65, 26, 2)``.
 
     Any leading batch dimensions are kept; the result is float32, left ear in channel 0.
-    ``workers`` is passed to :func:`scipy.fft.rfft`.
+    ``workers`` is the number of threads of the FFTs.
     """
     audio = np.asarray(audio, dtype=np.float32)
     if audio.shape[-2:] != (2, WINDOW_SAMPLES):
@@ -80,7 +114,7 @@ def spectrogram(audio: np.ndarray, workers: int = 1) -> np.ndarray:
         frames = sliding_window_view(np.pad(chunk, [(0, 0), (_EDGE_PAD, _EDGE_PAD)]), WIN_LENGTH, axis=-1)
         # Windowed frames in a zero-filled n_fft buffer: faster than rfft's own zero padding.
         np.multiply(frames[:, ::HOP_LENGTH], _HANN, out=windowed[:count, :, :WIN_LENGTH])
-        spectrum = scipy.fft.rfft(windowed[:count], axis=-1, workers=workers)
+        spectrum = _rfft(windowed[:count], workers)
         np.abs(spectrum, out=magnitude[:count, :_N_FRAMES, :_N_BINS])
         pooled[first : first + count] = _block_means(magnitude[:count])
     log_pooled = np.log1p(pooled).reshape(audio.shape[:-1] + pooled.shape[1:])  # (..., ear, time, freq)
@@ -147,7 +181,7 @@ def received_windows(
     for size in np.unique(sizes):
         items = np.flatnonzero(sizes == size)
         segments = np.stack([clip_segment(clips[i], window_indices[i], size) for i in items])
-        segment_spectra = scipy.fft.rfft(segments, axis=-1, workers=workers)
+        segment_spectra = _rfft(segments, workers)
         rir_spectra = _rir_spectra([rirs[i] for i in items], size, workers)
         received[items] = _convolve(segment_spectra, rir_spectra, size, workers)
     return received
@@ -158,7 +192,7 @@ def _rir_spectra(rirs: Sequence[np.ndarray], size: int, workers: int) -> np.ndar
     padded = np.zeros((len(rirs), 2, size), dtype=np.float32)
     for row, rir in zip(padded, rirs, strict=True):
         row[:, : rir.shape[1]] = rir
-    return scipy.fft.rfft(padded, axis=-1, workers=workers)
+    return _rfft(padded, workers)
 
 
 def _convolve(
@@ -168,7 +202,7 @@ def _convolve(
     product = np.empty((len(rir_spectra), 2, size // 2 + 1), dtype=np.complex64)
     for row, segment_spectrum, rir_spectrum in zip(product, segment_spectra, rir_spectra, strict=True):
         np.multiply(segment_spectrum, rir_spectrum, out=row)  # one segment FFT serves both ears
-    return scipy.fft.irfft(product, n=size, axis=-1, workers=workers)[..., size - WINDOW_SAMPLES :]
+    return _irfft(product, size, workers)[..., size - WINDOW_SAMPLES :]
 
 
 def _checked_clip(name: str, clip: np.ndarray) -> np.ndarray:
@@ -378,7 +412,7 @@ class AudioRenderer:
         missing = [key for key, spectrum in found.items() if spectrum is None]
         if missing:
             segments = np.stack([clip_segment(self._clip(clip), window, size) for clip, window, _ in missing])
-            spectra = scipy.fft.rfft(segments, axis=-1, workers=self.workers)
+            spectra = _rfft(segments, self.workers)
             for key, spectrum in zip(missing, spectra, strict=True):
                 found[key] = new[key] = spectrum
         return [found[key] for key in keys]
