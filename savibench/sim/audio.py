@@ -26,13 +26,11 @@ on the thread count or on the arrays' alignment, so the same inputs give the sam
 from __future__ import annotations
 
 import contextlib
-import math
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.fft
 import scipy.signal
 from numpy.lib.stride_tricks import sliding_window_view
 
@@ -55,9 +53,6 @@ _CHUNK_EARS = 8
 # librosa's 512-sample frame, which leaves the FFT magnitude unchanged.
 _EDGE_PAD = N_FFT // 2 - (N_FFT - WIN_LENGTH) // 2
 _HANN = scipy.signal.get_window("hann", WIN_LENGTH, fftbins=True).astype(np.float32)
-# RIR lengths are rounded up to this many samples before choosing an FFT size, so that RIRs of
-# nearly equal length share one FFT size, one batch and one set of cached clip-segment FFTs.
-_LENGTH_QUANTUM = SAMPLE_RATE // 10
 
 
 @contextlib.contextmanager
@@ -134,14 +129,11 @@ def _block_means(magnitude: np.ndarray) -> np.ndarray:
 def fft_size(rir_length: int) -> int:
     """The FFT size used to convolve one 1-s window with an RIR of ``rir_length`` samples.
 
-    At least ``WINDOW_SAMPLES + rir_length - 1`` (so circular convolution leaves the window's
-    samples unaliased), after rounding the length up to 0.1 s; even and fast for scipy.fft.
+    The power of two at least ``WINDOW_SAMPLES + rir_length - 1`` (so circular convolution leaves the
+    window's samples unaliased): MKL's fastest sizes here, and one size (32768) for every RIR of 770 to
+    16769 samples, which then share one batch and one set of cached clip-segment FFTs.
     """
-    rounded = math.ceil(rir_length / _LENGTH_QUANTUM) * _LENGTH_QUANTUM
-    size = scipy.fft.next_fast_len(WINDOW_SAMPLES + rounded - 1, real=True)
-    while size % 2:
-        size = scipy.fft.next_fast_len(size + 1, real=True)
-    return size
+    return 1 << (WINDOW_SAMPLES + rir_length - 2).bit_length()
 
 
 def clip_segment(clip: np.ndarray, window_index: int, length: int) -> np.ndarray:
@@ -290,8 +282,8 @@ class AudioRenderer:
     Clips are registered once with :meth:`add_clip`. ``rir_for(key)`` returns the binaural RIR
     (2, L) for a cache key (e.g. scene, source, receiver node, heading); the renderer keeps the
     FFTs of the last ``rir_cache_size`` RIRs and of the last ``segment_cache_size`` clip segments.
-    At FFT size 32000 (a 1-s RIR) an RIR spectrum takes 256 kB and a segment spectrum 128 kB, so
-    the default sizes hold up to about 128 MB. Not thread-safe: use one renderer per thread.
+    At FFT size 32768 (a 1-s RIR) an RIR spectrum takes 262 kB and a segment spectrum 131 kB, so
+    the default sizes hold up to about 134 MB. Not thread-safe: use one renderer per thread.
 
     Example::
 
