@@ -100,15 +100,17 @@ def spectrogram(audio: np.ndarray, workers: int = 1) -> np.ndarray:
     pooled = np.empty((ears.shape[0], _TIME_BLOCKS, _FREQUENCY_BLOCKS), dtype=np.float32)
     # A few ears at a time keep the working buffers in cache; they are reused across chunks
     # because only their non-zero parts are overwritten.
+    padded = np.zeros((_CHUNK_EARS, _EDGE_PAD + WINDOW_SAMPLES + _EDGE_PAD), dtype=np.float32)
+    frames = sliding_window_view(padded, WIN_LENGTH, axis=-1)[:, ::HOP_LENGTH]
     windowed = np.zeros((_CHUNK_EARS, _N_FRAMES, N_FFT), dtype=np.float32)
     # Zero-padded to whole 4x4 blocks, as block_reduce pads.
     magnitude = np.zeros((_CHUNK_EARS, _TIME_BLOCKS * POOL, _FREQUENCY_BLOCKS * POOL), dtype=np.float32)
     for first in range(0, ears.shape[0], _CHUNK_EARS):
         chunk = ears[first : first + _CHUNK_EARS]
         count = chunk.shape[0]
-        frames = sliding_window_view(np.pad(chunk, [(0, 0), (_EDGE_PAD, _EDGE_PAD)]), WIN_LENGTH, axis=-1)
+        padded[:count, _EDGE_PAD:-_EDGE_PAD] = chunk
         # Windowed frames in a zero-filled n_fft buffer: faster than rfft's own zero padding.
-        np.multiply(frames[:, ::HOP_LENGTH], _HANN, out=windowed[:count, :, :WIN_LENGTH])
+        np.multiply(frames[:count], _HANN, out=windowed[:count, :, :WIN_LENGTH])
         spectrum = _rfft(windowed[:count], workers)
         np.abs(spectrum, out=magnitude[:count, :_N_FRAMES, :_N_BINS])
         pooled[first : first + count] = _block_means(magnitude[:count])
