@@ -48,7 +48,7 @@ _N_FRAMES = 1 + WINDOW_SAMPLES // HOP_LENGTH  # 101 with centred frames
 _N_BINS = N_FFT // 2 + 1  # 257
 _TIME_BLOCKS = -(-_N_FRAMES // POOL)  # 26
 _FREQUENCY_BLOCKS = -(-_N_BINS // POOL)  # 65
-_CHUNK_EARS = 8
+_CHUNK_EARS = 4
 # Frames are taken over the Hann's 400 non-zero samples only: that is a circular shift of
 # librosa's 512-sample frame, which leaves the FFT magnitude unchanged.
 _EDGE_PAD = N_FFT // 2 - (N_FFT - WIN_LENGTH) // 2
