@@ -32,43 +32,45 @@ def _runtime(sounding: bool, episodes: int) -> TaskRuntime:
     return TaskRuntime("unheard", episodes=chosen)
 
 
-def _time_single(runtime: TaskRuntime, steps: int, rng: np.random.Generator) -> float:
+def _time_single(runtime: TaskRuntime, steps: int, rng: np.random.Generator) -> tuple[float, float]:
+    """Steps per second of wall time and of CPU time of the single env."""
     env = SemanticAudioNavEnv(runtime=runtime)
     env.reset(seed=0)
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     for _ in range(steps):
         _, _, terminated, truncated, _ = env.step(int(rng.integers(1, 4)))
         if terminated or truncated:
             env.reset()
-    return steps / (time.perf_counter() - start)
+    return steps / (time.perf_counter() - start), steps / (time.process_time() - start_cpu)
 
 
 def _time_vector(runtime: TaskRuntime, num_envs: int, steps: int, rng: np.random.Generator,
-                 rounds: int = 1, profile: cProfile.Profile | None = None) -> float:
-    """Median steps/s of a fresh vector env over ``rounds`` runs of ``steps`` steps (one run, profiled,
-    with ``profile``)."""
+                 rounds: int = 1, profile: cProfile.Profile | None = None) -> tuple[float, float]:
+    """Median steps per second of wall time and per second of this process's CPU time, of a fresh
+    vector env over ``rounds`` runs of ``steps`` steps (one run, profiled, with ``profile``)."""
     env = BatchedAudioNavEnv(num_envs=num_envs, runtime=runtime)
     env.reset(seed=0)
-    rates = []
+    wall, cpu = [], []
     for _ in range(rounds):
         if profile:
             profile.enable()
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         for _ in range(steps):
             env.step(rng.integers(1, 4, size=num_envs))
-        elapsed = time.perf_counter() - start
+        wall.append(steps * num_envs / (time.perf_counter() - start))
+        cpu.append(steps * num_envs / (time.process_time() - start_cpu))
         if profile:
             profile.disable()
-        rates.append(steps * num_envs / elapsed)
-    return float(np.median(rates))
+    return float(np.median(wall)), float(np.median(cpu))
 
 
 def run_env_bench(num_envs: int = 64, sounding_steps: int = 640, episodes: int = 200, rounds: int = 3) -> dict:
     """Steps/s for single and vector env in both mixes, peak memory, and where the vector env's time goes.
 
-    ``top`` holds the functions with the most own time per mix; ``stages`` the shares of the sounding
-    step's stages (acoustics: the RIRs; convolution: the received windows without the acoustics;
-    spectrogram; the rest of the env step).
+    ``*_cpu`` are steps per second of CPU time: on a shared machine, what one core of its own would
+    give (all work runs on one thread). ``top`` holds the functions with the most own time per mix;
+    ``stages`` the shares of the sounding step's stages (acoustics: the RIRs; convolution: the
+    received windows without the acoustics; spectrogram; the rest of the env step).
     """
     rng = np.random.default_rng(0)
     rows = {}
@@ -78,9 +80,9 @@ def run_env_bench(num_envs: int = 64, sounding_steps: int = 640, episodes: int =
         runtime = _runtime(mix == "sounding", episodes)
         _time_vector(runtime, num_envs, 2, rng)  # warm scenes, acoustics, clip caches
         single_steps = 4 * max_steps if mix == "mix" else sounding_steps
-        rows[f"single_{mix}"] = _time_single(runtime, single_steps, rng)
+        rows[f"single_{mix}"], rows[f"single_{mix}_cpu"] = _time_single(runtime, single_steps, rng)
         vector_steps = max_steps if mix == "mix" else max(2, sounding_steps // num_envs)
-        rows[f"vector_{mix}"] = _time_vector(runtime, num_envs, vector_steps, rng, rounds)
+        rows[f"vector_{mix}"], rows[f"vector_{mix}_cpu"] = _time_vector(runtime, num_envs, vector_steps, rng, rounds)
         profiles[mix] = cProfile.Profile()
         _time_vector(runtime, num_envs, vector_steps, rng, profile=profiles[mix])
     rows["peak_memory_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -86,10 +86,11 @@ def env(envs: int = typer.Option(64, "--envs", help="Episodes in the vector env.
     _single_thread()
     with console.status("timing env steps (builds test scenes on first use)"):
         r = run_env_bench(num_envs=envs, sounding_steps=sounding_steps)
-    table = Table("case", "steps/s", title=f"env stepping, random actions, 1 core, vector env of {envs}")
+    table = Table("case", "steps/s", "steps per CPU-s",
+                  title=f"env stepping, random actions, 1 core, vector env of {envs}")
     for key in ("single_mix", "vector_mix", "single_sounding", "vector_sounding"):
-        table.add_row(key.replace("_", " "), f"{r[key]:,.0f}")
-    table.add_row("peak memory (MB)", f"{r['peak_memory_mb']:,.0f}")
+        table.add_row(key.replace("_", " "), f"{r[key]:,.0f}", f"{r[f'{key}_cpu']:,.0f}")
+    table.add_row("peak memory (MB)", f"{r['peak_memory_mb']:,.0f}", "")
     console.print(table)
     for mix, top in r["top"].items():
         console.print(f"where the vector {mix} time goes: " + ", ".join(f"{name} {share:.0%}" for name, share in top))
