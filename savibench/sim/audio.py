@@ -32,7 +32,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.signal
-from numpy.lib.stride_tricks import sliding_window_view
 
 from savibench.errors import SavibenchError, unknown
 
@@ -101,19 +100,21 @@ def spectrogram(audio: np.ndarray, workers: int = 1) -> np.ndarray:
     # A few ears at a time keep the working buffers in cache; they are reused across chunks
     # because only their non-zero parts are overwritten.
     padded = np.zeros((_CHUNK_EARS, _EDGE_PAD + WINDOW_SAMPLES + _EDGE_PAD), dtype=np.float32)
-    frames = sliding_window_view(padded, WIN_LENGTH, axis=-1)[:, ::HOP_LENGTH]
     windowed = np.zeros((_CHUNK_EARS, _N_FRAMES, N_FFT), dtype=np.float32)
     # Zero-padded to whole 4x4 blocks, as block_reduce pads.
     magnitude = np.zeros((_CHUNK_EARS, _TIME_BLOCKS * POOL, _FREQUENCY_BLOCKS * POOL), dtype=np.float32)
-    for first in range(0, ears.shape[0], _CHUNK_EARS):
-        chunk = ears[first : first + _CHUNK_EARS]
-        count = chunk.shape[0]
-        padded[:count, _EDGE_PAD:-_EDGE_PAD] = chunk
+    with _fft_threads(workers) as torch:
+        hann, frames = torch.from_numpy(_HANN), torch.from_numpy(padded).unfold(-1, WIN_LENGTH, HOP_LENGTH)
         # Windowed frames in a zero-filled n_fft buffer: faster than rfft's own zero padding.
-        np.multiply(frames[:count], _HANN, out=windowed[:count, :, :WIN_LENGTH])
-        spectrum = _rfft(windowed[:count], workers)
-        np.abs(spectrum, out=magnitude[:count, :_N_FRAMES, :_N_BINS])
-        pooled[first : first + count] = _block_means(magnitude[:count])
+        windowed_frames = torch.from_numpy(windowed)
+        for first in range(0, ears.shape[0], _CHUNK_EARS):
+            chunk = ears[first : first + _CHUNK_EARS]
+            count = chunk.shape[0]
+            padded[:count, _EDGE_PAD:-_EDGE_PAD] = chunk
+            torch.mul(frames[:count], hann, out=windowed_frames[:count, :, :WIN_LENGTH])  # faster than numpy's
+            spectrum = torch.fft.rfft(windowed_frames[:count], dim=-1).numpy()
+            np.abs(spectrum, out=magnitude[:count, :_N_FRAMES, :_N_BINS])
+            pooled[first : first + count] = _block_means(magnitude[:count])
     log_pooled = np.log1p(pooled).reshape(audio.shape[:-1] + pooled.shape[1:])  # (..., ear, time, freq)
     return np.ascontiguousarray(np.swapaxes(log_pooled, -1, -3))
 
