@@ -210,6 +210,31 @@ def test_full_caches_reusing_evicted_memory_still_give_the_same_audio():
     assert cached.cache_stats()["rir_hits"] >= 4
 
 
+def test_room_announced_for_a_batch_keeps_more_rir_spectra():
+    rooms = {index: _decaying_rir(40 + index, 2500) for index in range(6)}
+    calls = {"plain": 0, "roomy": 0}
+
+    def renderer(name: str) -> AudioRenderer:
+        def rir_for(key):
+            calls[name] += 1
+            return rooms[key]
+
+        built = AudioRenderer(rir_for=rir_for, rir_cache_size=2)
+        built.add_clip("toilet", CLIPS["toilet"])
+        return built
+
+    plain, roomy = renderer("plain"), renderer("roomy")
+    roomy.make_room_for(1)
+    roomy.make_room_for(0)  # a smaller batch takes no room away
+    for _ in range(2):  # six RIRs in turn, twice: only the roomy cache still holds them the second time
+        for key in rooms:
+            np.testing.assert_array_equal(plain.render([[SoundSource("toilet", 0, key)]]),
+                                          roomy.render([[SoundSource("toilet", 0, key)]]))
+    assert calls == {"plain": 12, "roomy": 6}
+    with pytest.raises(SavibenchError, match="cannot be negative"):
+        roomy.make_room_for(-1)
+
+
 def test_renderer_errors_name_the_input_and_the_fix():
     renderer = _renderer(RIRS | {"broken": np.zeros(SECOND, dtype=np.float32)})
     with pytest.raises(SavibenchError, match="unknown clip 'toilett'.*Did you mean 'toilet'"):

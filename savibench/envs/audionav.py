@@ -78,6 +78,8 @@ def make_batch(runtime: TaskRuntime, num_envs: int, observation_keys: tuple[str,
     """
     keys = runtime.task.observations if observation_keys is None else tuple(observation_keys)
     views = "rgb" in keys or "depth" in keys
+    if "spectrogram" in keys:
+        runtime.audio.make_room_for(num_envs)
     return NavigationBatch(num_envs, lambda scene_id: runtime.scene(scene_id, views=views), runtime.audio,
                            runtime.clip_ids, runtime.task.max_steps, keys, attacker=runtime.attacker())
 

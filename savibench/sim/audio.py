@@ -48,6 +48,10 @@ _N_BINS = N_FFT // 2 + 1  # 257
 _TIME_BLOCKS = -(-_N_FRAMES // POOL)  # 26
 _FREQUENCY_BLOCKS = -(-_N_BINS // POOL)  # 65
 _CHUNK_EARS = 4
+# RIR spectra cached per env of a batch: an agent turning in place comes back to its node's four
+# headings, and one stepping back to the previous node's. With 64 random-walking envs over 150
+# steps, 4 per env hit 48 % of the time, 8 per env 58 %, 12 per env 62 %, any number at most 70 %.
+RIR_SPECTRA_PER_ENV = 12
 # Frames are taken over the Hann's 400 non-zero samples only: that is a circular shift of
 # librosa's 512-sample frame, which leaves the FFT magnitude unchanged.
 _EDGE_PAD = N_FFT // 2 - (N_FFT - WIN_LENGTH) // 2
@@ -284,9 +288,11 @@ class AudioRenderer:
 
     Clips are registered once with :meth:`add_clip`. ``rir_for(key)`` returns the binaural RIR
     (2, L) for a cache key (e.g. scene, source, receiver node, heading); the renderer keeps the
-    FFTs of the last ``rir_cache_size`` RIRs and of the last ``segment_cache_size`` clip segments.
-    At FFT size 32768 (a 1-s RIR) an RIR spectrum takes 262 kB and a segment spectrum 131 kB, so
-    the default sizes hold up to about 134 MB. Not thread-safe: use one renderer per thread.
+    FFTs of the last ``rir_cache_size`` RIRs (plus ``RIR_SPECTRA_PER_ENV`` per env of the batch
+    announced with :meth:`make_room_for`) and of the last ``segment_cache_size`` clip segments. At
+    FFT size 32768 (a 1-s RIR) an RIR spectrum takes 262 kB and a segment spectrum 131 kB, so the
+    default sizes hold up to about 134 MB, plus 3.1 MB per announced env. Not thread-safe: use one
+    renderer per thread.
 
     Example::
 
@@ -304,10 +310,19 @@ class AudioRenderer:
         workers: int = 1,
     ) -> None:
         self._rir_for = rir_for
+        self._rir_cache_size = rir_cache_size
         self._rir_spectra = _LRU(rir_cache_size)
         self._segment_spectra = _LRU(segment_cache_size)
         self._clips: dict[str, np.ndarray] = {}
         self.workers = workers
+
+    def make_room_for(self, envs: int) -> None:
+        """Let the RIR-spectrum cache hold ``RIR_SPECTRA_PER_ENV`` more spectra per env for a batch
+        of ``envs`` envs; the largest batch announced sets the room (several batches sharing the
+        renderer get less per env, and one that is gone gives none back)."""
+        if envs < 0:
+            raise SavibenchError(f"make_room_for({envs}): the number of envs cannot be negative.")
+        self._rir_spectra.capacity = max(self._rir_spectra.capacity, self._rir_cache_size + RIR_SPECTRA_PER_ENV * envs)
 
     def add_clip(self, clip_id: str, clip: np.ndarray) -> None:
         """Register a mono 16 kHz clip of whole seconds; re-adding identical samples is a no-op."""
