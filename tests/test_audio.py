@@ -249,6 +249,43 @@ def test_renderer_errors_name_the_input_and_the_fix():
     assert renderer.has_clip("toilet") and not renderer.has_clip("short")
 
 
+def _bursts(seed: int, seconds: int) -> np.ndarray:
+    """Noise bursts of 0.1-0.5 s between silences, some a whole second long: windows that hold
+    little besides the reverberation of earlier bursts, where a shortened RIR would show most."""
+    rng = np.random.default_rng(seed)
+    envelope = np.repeat(rng.random(seconds * 10) < 0.4, SECOND // 10).astype(np.float32)
+    envelope[SECOND : 2 * SECOND] = 0.0
+    return 0.3 * envelope * _noise(seed, seconds * SECOND)
+
+
+def test_renderer_equals_the_recipe_on_rirs_of_a_real_home(cpu_test_scene):
+    from savibench.sim.acoustics import SceneAcoustics
+
+    scene, target = cpu_test_scene, cpu_test_scene.objects[0]
+    acoustics = SceneAcoustics(scene)
+    distance = scene.distances[target.view_points[0]]
+    same_room = np.flatnonzero(scene.node_room == target.room)
+    other_rooms = np.flatnonzero((scene.node_room != target.room) & np.isfinite(distance))
+    nodes = [int(same_room[np.argmax(distance[same_room])]), int(other_rooms[np.argmax(distance[other_rooms])])]
+    keys = [(node, heading) for node in nodes for heading in (0, 1)]
+    clip = _bursts(50, 4)
+    renderer = AudioRenderer(rir_for=lambda key: acoustics.rir(target.position, *key))
+    renderer.add_clip("bursts", clip)
+    windows = [0, 1, 2, 3]  # window 1 is silent: only the reverberation of window 0 is heard
+    batch = [[SoundSource("bursts", window, key)] for key in keys for window in windows]
+    result = renderer.render(batch)
+    expected = []
+    for key in keys:
+        rir = acoustics.rir(target.position, *key).astype(np.float64)
+        for window in windows:
+            end = (window + 1) * SECOND
+            history = np.take(clip, np.arange(end - (rir.shape[1] + SECOND - 1), end), mode="wrap")
+            expected.append(_official_spectrogram(_valid_convolution(history, rir).astype(np.float32)))
+    expected = np.stack(expected)
+    assert expected[len(expected) // 2 :].max() > 0.05  # the far room is heard too
+    np.testing.assert_allclose(result, expected, rtol=0, atol=1e-4)
+
+
 def test_audio_bench_agrees_with_the_reference_recipe():
     from savibench.bench.audio_bench import run_audio_bench
 

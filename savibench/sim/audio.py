@@ -19,8 +19,15 @@ librosa + scikit-image to a relative 1e-4.
 RIRs come from a callable, and FFTs of RIRs and of clip segments are kept in LRU caches.
 
 The FFTs run through ``torch.fft`` (Intel MKL in the CPU wheels), about twice as fast as
-``scipy.fft``'s pocketfft on these sizes, on ``workers`` threads (default 1); its results do not depend
-on the thread count or on the arrays' alignment, so the same inputs give the same observations.
+``scipy.fft``'s pocketfft on batches of these sizes, on ``workers`` threads (default 1). Its results
+depend neither on the thread count, nor on the arrays' alignment, nor on the batch an item is in, so
+a source gives the same spectrogram whatever the other envs hear. MKL sets up each call in about
+0.5 ms at 32768 points, so a batch of one env pays more than pocketfft would.
+
+RIRs are used whole. Ending them where their remaining energy falls below a threshold would shrink
+the FFTs, but windows that hold mostly the reverberation of earlier sound then move by more than
+the 1e-4 (log1p) the recipe allows unless the threshold is so low that 1-s RIRs stay nearly whole
+(``test_renderer_equals_the_recipe_on_rirs_of_a_real_home`` fails at -60 dB and at -90 dB).
 """
 
 from __future__ import annotations
