@@ -58,7 +58,8 @@ def run_audio_bench(num_envs: int = 16, repeats: int = 20, seed: int = 0) -> dic
     The error is the largest ``|savibench - reference| / max(|reference|, 1e-3)`` over every bin of
     every step and cache state: bins below 1e-3 (the corner block, where one Nyquist bin of the
     half-empty last frame is averaged with 15 padding zeros) are compared absolutely, since the
-    float32 rounding of either convolution is about 1e-8 there.
+    float32 rounding of either convolution is about 1e-8 there. The spectrograms match when both
+    errors are at most 1e-4 (the absolute one in the log1p domain is the observation contract).
     """
     if num_envs < 1 or repeats < 1:
         raise SavibenchError(f"num_envs={num_envs} and repeats={repeats}: both must be at least 1.")
@@ -121,7 +122,7 @@ def run_audio_bench(num_envs: int = 16, repeats: int = 20, seed: int = 0) -> dic
         "savibench_spectrogram_only_ms": round(median_ms["spectrogram"], 3),
         "max_relative_error": float(f"{max_relative_error:.3g}"),
         "max_absolute_error": float(f"{max_absolute_error:.3g}"),
-        "matches_reference": max_relative_error <= 1e-4,
+        "matches_reference": max_relative_error <= 1e-4 and max_absolute_error <= 1e-4,
     }
 
 

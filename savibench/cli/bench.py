@@ -62,7 +62,8 @@ def audio(envs: int = typer.Option(16, "--envs", help="Envs in the batch."),
     table.add_row("reference ms/step (batch)", f"{r['reference_ms']:.2f}")
     for case in ("miss", "typical", "hit"):
         table.add_row(f"savibench {case} ms/step", f"{r[f'savibench_{case}_ms']:.2f}  ({r[f'speedup_{case}']:.2f}x)")
-    table.add_row("max relative error", f"{r['max_relative_error']:.2g} (matches: {r['matches_reference']})")
+    table.add_row("max relative error", f"{r['max_relative_error']:.2g}")
+    table.add_row("max absolute error (log1p)", f"{r['max_absolute_error']:.2g} (matches: {r['matches_reference']})")
     seconds, sizes = [], []
     for index in range(scenes):
         scene = load_scene("test", index, "cpu")
