@@ -18,11 +18,11 @@ librosa + scikit-image to a relative 1e-4.
 :class:`AudioRenderer` is the batched, cached form an environment holds: clips are registered once,
 RIRs come from a callable, and FFTs of RIRs and of clip segments are kept in LRU caches.
 
-The FFTs run through ``torch.fft`` (Intel MKL in the CPU wheels), about twice as fast as
-``scipy.fft``'s pocketfft on batches of these sizes, on ``workers`` threads (default 1). Its results
-depend neither on the thread count, nor on the arrays' alignment, nor on the batch an item is in, so
-a source gives the same spectrogram whatever the other envs hear. MKL sets up each call in about
-0.5 ms at 32768 points, so a batch of one env pays more than pocketfft would.
+The FFTs run through ``torch.fft`` (Intel MKL in the CPU wheels), faster than ``scipy.fft``'s
+pocketfft on batches of envs, on ``workers`` threads (default 1). Its results depend neither on the
+thread count, nor on the arrays' alignment, nor on the batch an item is in, so a source gives the
+same spectrogram whatever the other envs hear. MKL sets every call up afresh, which costs a batch
+of one env more than pocketfft would (``savibench bench env`` shows both).
 
 RIRs are used whole. Ending them where their remaining energy falls below a threshold would shrink
 the FFTs, but windows that hold mostly the reverberation of earlier sound then move by more than
@@ -55,9 +55,8 @@ _N_BINS = N_FFT // 2 + 1  # 257
 _TIME_BLOCKS = -(-_N_FRAMES // POOL)  # 26
 _FREQUENCY_BLOCKS = -(-_N_BINS // POOL)  # 65
 _CHUNK_EARS = 4
-# RIR spectra cached per env of a batch: an agent turning in place comes back to its node's four
-# headings, and one stepping back to the previous node's. With 64 random-walking envs over 150
-# steps, 4 per env hit 48 % of the time, 8 per env 58 %, 12 per env 62 %, any number at most 70 %.
+# RIR spectra cached per env of a batch: room for the four headings of an agent's node and of the
+# two nodes before it, to which an agent turning in place or stepping back returns.
 RIR_SPECTRA_PER_ENV = 12
 # Frames are taken over the Hann's 400 non-zero samples only: that is a circular shift of
 # librosa's 512-sample frame, which leaves the FFT magnitude unchanged.
@@ -144,7 +143,7 @@ def fft_size(rir_length: int) -> int:
     """The FFT size used to convolve one 1-s window with an RIR of ``rir_length`` samples.
 
     The power of two at least ``WINDOW_SAMPLES + rir_length - 1`` (so circular convolution leaves the
-    window's samples unaliased): MKL's fastest sizes here, and one size (32768) for every RIR of 770 to
+    window's samples unaliased): fast sizes for MKL, and one size (32768) for every RIR of 770 to
     16769 samples, which then share one batch and one set of cached clip-segment FFTs.
     """
     return 1 << (WINDOW_SAMPLES + rir_length - 2).bit_length()
