@@ -194,10 +194,28 @@ def received_windows(
 
 def _rir_spectra(rirs: Sequence[np.ndarray], size: int, workers: int) -> np.ndarray:
     """FFTs of size ``size`` of binaural RIRs of possibly different lengths: (n, 2, size // 2 + 1)."""
-    padded = np.zeros((len(rirs), 2, size), dtype=np.float32)
-    for row, rir in zip(padded, rirs, strict=True):
-        row[:, : rir.shape[1]] = rir
-    return _rfft(padded, workers)
+    return _rfft(_RirPadding().fill(rirs, size), workers)
+
+
+class _RirPadding:
+    """Binaural RIRs zero-padded to an FFT size in a buffer kept for the next batch, so that only
+    what an earlier RIR left beyond a shorter one's end has to be zeroed again."""
+
+    def __init__(self) -> None:
+        self._buffer = np.zeros((0, 2, 0), dtype=np.float32)
+        self._lengths = np.zeros(0, dtype=int)  # samples written into each row
+
+    def fill(self, rirs: Sequence[np.ndarray], size: int) -> np.ndarray:
+        """The RIRs, zero-padded to ``size`` samples: (n, 2, size), valid until the next call."""
+        if self._buffer.shape[2] != size or self._buffer.shape[0] < len(rirs):
+            self._buffer = np.zeros((len(rirs), 2, size), dtype=np.float32)
+            self._lengths = np.zeros(len(rirs), dtype=int)
+        for row, rir in enumerate(rirs):
+            length = rir.shape[1]
+            self._buffer[row, :, :length] = rir
+            self._buffer[row, :, length : self._lengths[row]] = 0.0
+            self._lengths[row] = length
+        return self._buffer[: len(rirs)]
 
 
 def _convolve(
@@ -318,6 +336,7 @@ class AudioRenderer:
         self._rir_for = rir_for
         self._rir_cache_size = rir_cache_size
         self._rir_spectra = _LRU(rir_cache_size)
+        self._rir_padding = _RirPadding()
         self._segment_spectra = _LRU(segment_cache_size)
         self._clips: dict[str, np.ndarray] = {}
         self.workers = workers
@@ -413,7 +432,7 @@ class AudioRenderer:
         sizes = {key: fft_size(rir.shape[1]) for key, rir in rirs.items()}
         for size in set(sizes.values()):
             group = [key for key in missing if sizes[key] == size]
-            spectra = _rir_spectra([rirs[key] for key in group], size, self.workers)
+            spectra = _rfft(self._rir_padding.fill([rirs[key] for key in group], size), self.workers)
             for key, spectrum in zip(group, spectra, strict=True):
                 found[key] = new[key] = spectrum
         return [found[key] for key in keys]
