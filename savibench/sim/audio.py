@@ -315,8 +315,8 @@ class AudioRenderer:
     FFTs of the last ``rir_cache_size`` RIRs (plus ``RIR_SPECTRA_PER_ENV`` per env of the batch
     announced with :meth:`make_room_for`) and of the last ``segment_cache_size`` clip segments. At
     FFT size 32768 (a 1-s RIR) an RIR spectrum takes 262 kB and a segment spectrum 131 kB, so the
-    default sizes hold up to about 134 MB, plus 3.1 MB per announced env. Not thread-safe: use one
-    renderer per thread.
+    default sizes hold up to about 134 MB, plus 3.1 MB per announced env, and a buffer of 262 kB per
+    RIR fetched in one batch is kept for the next. Not thread-safe: use one renderer per thread.
 
     Example::
 
