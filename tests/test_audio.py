@@ -247,6 +247,8 @@ def test_renderer_errors_name_the_input_and_the_fix():
         renderer.add_clip("toilet", np.zeros(SECOND, dtype=np.float32))
     renderer.add_clip("toilet", CLIPS["toilet"].copy())  # the same samples again: accepted
     assert renderer.has_clip("toilet") and not renderer.has_clip("short")
+    with pytest.raises(SavibenchError, match="workers=0: the FFTs need at least 1 thread"):
+        spectrogram(np.zeros((2, SECOND), dtype=np.float32), workers=0)
 
 
 def _bursts(seed: int, seconds: int) -> np.ndarray:
