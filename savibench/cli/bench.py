@@ -62,7 +62,8 @@ def audio(envs: int = typer.Option(16, "--envs", help="Envs in the batch."),
     table.add_row("reference ms/step (batch)", f"{r['reference_ms']:.2f}")
     for case in ("miss", "typical", "hit"):
         table.add_row(f"savibench {case} ms/step", f"{r[f'savibench_{case}_ms']:.2f}  ({r[f'speedup_{case}']:.2f}x)")
-    table.add_row("max relative error", f"{r['max_relative_error']:.2g} (matches: {r['matches_reference']})")
+    table.add_row("max relative error", f"{r['max_relative_error']:.2g}")
+    table.add_row("max absolute error (log1p)", f"{r['max_absolute_error']:.2g} (matches: {r['matches_reference']})")
     seconds, sizes = [], []
     for index in range(scenes):
         scene = load_scene("test", index, "cpu")
@@ -86,13 +87,16 @@ def env(envs: int = typer.Option(64, "--envs", help="Episodes in the vector env.
     _single_thread()
     with console.status("timing env steps (builds test scenes on first use)"):
         r = run_env_bench(num_envs=envs, sounding_steps=sounding_steps)
-    table = Table("case", "steps/s", title=f"env stepping, random actions, 1 core, vector env of {envs}")
+    table = Table("case", "steps/s", "steps per CPU-s",
+                  title=f"env stepping, random actions, 1 core, vector env of {envs}")
     for key in ("single_mix", "vector_mix", "single_sounding", "vector_sounding"):
-        table.add_row(key.replace("_", " "), f"{r[key]:,.0f}")
-    table.add_row("peak memory (MB)", f"{r['peak_memory_mb']:,.0f}")
+        table.add_row(key.replace("_", " "), f"{r[key]:,.0f}", f"{r[f'{key}_cpu']:,.0f}")
+    table.add_row("peak memory (MB)", f"{r['peak_memory_mb']:,.0f}", "")
     console.print(table)
     for mix, top in r["top"].items():
         console.print(f"where the vector {mix} time goes: " + ", ".join(f"{name} {share:.0%}" for name, share in top))
+    stages = ", ".join(f"{name} {share:.0%}" for name, share in r["stages"].items())
+    console.print(f"vector sounding step by stage: {stages}")
 
 
 @app.command()

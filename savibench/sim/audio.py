@@ -17,19 +17,28 @@ librosa + scikit-image to a relative 1e-4.
 
 :class:`AudioRenderer` is the batched, cached form an environment holds: clips are registered once,
 RIRs come from a callable, and FFTs of RIRs and of clip segments are kept in LRU caches.
+
+The FFTs run through ``torch.fft`` (Intel MKL in the CPU wheels), faster than ``scipy.fft``'s
+pocketfft on batches of envs, on ``workers`` threads (default 1). Its results depend neither on the
+thread count, nor on the arrays' alignment, nor on the batch an item is in, so a source gives the
+same spectrogram whatever the other envs hear. MKL sets every call up afresh, which costs a batch
+of one env more than pocketfft would (``savibench bench env`` shows both).
+
+RIRs are used whole. Ending them where their remaining energy falls below a threshold would shrink
+the FFTs, but windows that hold mostly the reverberation of earlier sound then move by more than
+the 1e-4 (log1p) the recipe allows unless the threshold is so low that 1-s RIRs stay nearly whole
+(``test_renderer_equals_the_recipe_on_rirs_of_a_real_home`` fails at -60 dB and at -90 dB).
 """
 
 from __future__ import annotations
 
-import math
+import contextlib
 from collections import OrderedDict
-from collections.abc import Callable, Hashable, Sequence
+from collections.abc import Callable, Hashable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.fft
 import scipy.signal
-from numpy.lib.stride_tricks import sliding_window_view
 
 from savibench.errors import SavibenchError, unknown
 
@@ -45,21 +54,50 @@ _N_FRAMES = 1 + WINDOW_SAMPLES // HOP_LENGTH  # 101 with centred frames
 _N_BINS = N_FFT // 2 + 1  # 257
 _TIME_BLOCKS = -(-_N_FRAMES // POOL)  # 26
 _FREQUENCY_BLOCKS = -(-_N_BINS // POOL)  # 65
-_CHUNK_EARS = 8
+_CHUNK_EARS = 4
+# RIR spectra cached per env of a batch: room for the four headings of an agent's node and of the
+# two nodes before it, to which an agent turning in place or stepping back returns.
+RIR_SPECTRA_PER_ENV = 12
 # Frames are taken over the Hann's 400 non-zero samples only: that is a circular shift of
 # librosa's 512-sample frame, which leaves the FFT magnitude unchanged.
 _EDGE_PAD = N_FFT // 2 - (N_FFT - WIN_LENGTH) // 2
 _HANN = scipy.signal.get_window("hann", WIN_LENGTH, fftbins=True).astype(np.float32)
-# RIR lengths are rounded up to this many samples before choosing an FFT size, so that RIRs of
-# nearly equal length share one FFT size, one batch and one set of cached clip-segment FFTs.
-_LENGTH_QUANTUM = SAMPLE_RATE // 10
+
+
+@contextlib.contextmanager
+def _fft_threads(workers: int) -> Iterator[object]:
+    """``torch`` with its intra-op threads set to ``workers`` for the FFTs inside, then restored."""
+    import torch
+
+    if workers < 1:
+        raise SavibenchError(f"workers={workers}: the FFTs need at least 1 thread.")
+    previous = torch.get_num_threads()
+    if previous != workers:
+        torch.set_num_threads(workers)
+    try:
+        yield torch
+    finally:
+        if previous != workers:
+            torch.set_num_threads(previous)
+
+
+def _rfft(signal: np.ndarray, workers: int) -> np.ndarray:
+    """Real FFT along the last axis of a writable float32 array: complex64."""
+    with _fft_threads(workers) as torch:
+        return torch.fft.rfft(torch.from_numpy(signal), dim=-1).numpy()
+
+
+def _irfft(spectrum: np.ndarray, size: int, workers: int) -> np.ndarray:
+    """Inverse of :func:`_rfft` for signals of ``size`` samples: float32."""
+    with _fft_threads(workers) as torch:
+        return torch.fft.irfft(torch.from_numpy(spectrum), n=size, dim=-1).numpy()
 
 
 def spectrogram(audio: np.ndarray, workers: int = 1) -> np.ndarray:
     """Binaural 1-s windows ``(..., 2, 16000)`` -> log-magnitude spectrograms ``(..., 65, 26, 2)``.
 
     Any leading batch dimensions are kept; the result is float32, left ear in channel 0.
-    ``workers`` is passed to :func:`scipy.fft.rfft`.
+    ``workers`` is the number of threads of the FFTs.
     """
     audio = np.asarray(audio, dtype=np.float32)
     if audio.shape[-2:] != (2, WINDOW_SAMPLES):
@@ -71,18 +109,22 @@ def spectrogram(audio: np.ndarray, workers: int = 1) -> np.ndarray:
     pooled = np.empty((ears.shape[0], _TIME_BLOCKS, _FREQUENCY_BLOCKS), dtype=np.float32)
     # A few ears at a time keep the working buffers in cache; they are reused across chunks
     # because only their non-zero parts are overwritten.
+    padded = np.zeros((_CHUNK_EARS, _EDGE_PAD + WINDOW_SAMPLES + _EDGE_PAD), dtype=np.float32)
     windowed = np.zeros((_CHUNK_EARS, _N_FRAMES, N_FFT), dtype=np.float32)
     # Zero-padded to whole 4x4 blocks, as block_reduce pads.
     magnitude = np.zeros((_CHUNK_EARS, _TIME_BLOCKS * POOL, _FREQUENCY_BLOCKS * POOL), dtype=np.float32)
-    for first in range(0, ears.shape[0], _CHUNK_EARS):
-        chunk = ears[first : first + _CHUNK_EARS]
-        count = chunk.shape[0]
-        frames = sliding_window_view(np.pad(chunk, [(0, 0), (_EDGE_PAD, _EDGE_PAD)]), WIN_LENGTH, axis=-1)
+    with _fft_threads(workers) as torch:
+        hann, frames = torch.from_numpy(_HANN), torch.from_numpy(padded).unfold(-1, WIN_LENGTH, HOP_LENGTH)
         # Windowed frames in a zero-filled n_fft buffer: faster than rfft's own zero padding.
-        np.multiply(frames[:, ::HOP_LENGTH], _HANN, out=windowed[:count, :, :WIN_LENGTH])
-        spectrum = scipy.fft.rfft(windowed[:count], axis=-1, workers=workers)
-        np.abs(spectrum, out=magnitude[:count, :_N_FRAMES, :_N_BINS])
-        pooled[first : first + count] = _block_means(magnitude[:count])
+        windowed_frames = torch.from_numpy(windowed)
+        for first in range(0, ears.shape[0], _CHUNK_EARS):
+            chunk = ears[first : first + _CHUNK_EARS]
+            count = chunk.shape[0]
+            padded[:count, _EDGE_PAD:-_EDGE_PAD] = chunk
+            torch.mul(frames[:count], hann, out=windowed_frames[:count, :, :WIN_LENGTH])  # faster than numpy's
+            spectrum = torch.fft.rfft(windowed_frames[:count], dim=-1).numpy()
+            np.abs(spectrum, out=magnitude[:count, :_N_FRAMES, :_N_BINS])
+            pooled[first : first + count] = _block_means(magnitude[:count])
     log_pooled = np.log1p(pooled).reshape(audio.shape[:-1] + pooled.shape[1:])  # (..., ear, time, freq)
     return np.ascontiguousarray(np.swapaxes(log_pooled, -1, -3))
 
@@ -100,14 +142,11 @@ def _block_means(magnitude: np.ndarray) -> np.ndarray:
 def fft_size(rir_length: int) -> int:
     """The FFT size used to convolve one 1-s window with an RIR of ``rir_length`` samples.
 
-    At least ``WINDOW_SAMPLES + rir_length - 1`` (so circular convolution leaves the window's
-    samples unaliased), after rounding the length up to 0.1 s; even and fast for scipy.fft.
+    The power of two at least ``WINDOW_SAMPLES + rir_length - 1`` (so circular convolution leaves the
+    window's samples unaliased): fast sizes for MKL, and one size (32768) for every RIR of 770 to
+    16769 samples, which then share one batch and one set of cached clip-segment FFTs.
     """
-    rounded = math.ceil(rir_length / _LENGTH_QUANTUM) * _LENGTH_QUANTUM
-    size = scipy.fft.next_fast_len(WINDOW_SAMPLES + rounded - 1, real=True)
-    while size % 2:
-        size = scipy.fft.next_fast_len(size + 1, real=True)
-    return size
+    return 1 << (WINDOW_SAMPLES + rir_length - 2).bit_length()
 
 
 def clip_segment(clip: np.ndarray, window_index: int, length: int) -> np.ndarray:
@@ -147,7 +186,7 @@ def received_windows(
     for size in np.unique(sizes):
         items = np.flatnonzero(sizes == size)
         segments = np.stack([clip_segment(clips[i], window_indices[i], size) for i in items])
-        segment_spectra = scipy.fft.rfft(segments, axis=-1, workers=workers)
+        segment_spectra = _rfft(segments, workers)
         rir_spectra = _rir_spectra([rirs[i] for i in items], size, workers)
         received[items] = _convolve(segment_spectra, rir_spectra, size, workers)
     return received
@@ -155,10 +194,28 @@ def received_windows(
 
 def _rir_spectra(rirs: Sequence[np.ndarray], size: int, workers: int) -> np.ndarray:
     """FFTs of size ``size`` of binaural RIRs of possibly different lengths: (n, 2, size // 2 + 1)."""
-    padded = np.zeros((len(rirs), 2, size), dtype=np.float32)
-    for row, rir in zip(padded, rirs, strict=True):
-        row[:, : rir.shape[1]] = rir
-    return scipy.fft.rfft(padded, axis=-1, workers=workers)
+    return _rfft(_RirPadding().fill(rirs, size), workers)
+
+
+class _RirPadding:
+    """Binaural RIRs zero-padded to an FFT size in a buffer kept for the next batch, so that only
+    what an earlier RIR left beyond a shorter one's end has to be zeroed again."""
+
+    def __init__(self) -> None:
+        self._buffer = np.zeros((0, 2, 0), dtype=np.float32)
+        self._lengths = np.zeros(0, dtype=int)  # samples written into each row
+
+    def fill(self, rirs: Sequence[np.ndarray], size: int) -> np.ndarray:
+        """The RIRs, zero-padded to ``size`` samples: (n, 2, size), valid until the next call."""
+        if self._buffer.shape[2] != size or self._buffer.shape[0] < len(rirs):
+            self._buffer = np.zeros((len(rirs), 2, size), dtype=np.float32)
+            self._lengths = np.zeros(len(rirs), dtype=int)
+        for row, rir in enumerate(rirs):
+            length = rir.shape[1]
+            self._buffer[row, :, :length] = rir
+            self._buffer[row, :, length : self._lengths[row]] = 0.0
+            self._lengths[row] = length
+        return self._buffer[: len(rirs)]
 
 
 def _convolve(
@@ -168,7 +225,7 @@ def _convolve(
     product = np.empty((len(rir_spectra), 2, size // 2 + 1), dtype=np.complex64)
     for row, segment_spectrum, rir_spectrum in zip(product, segment_spectra, rir_spectra, strict=True):
         np.multiply(segment_spectrum, rir_spectrum, out=row)  # one segment FFT serves both ears
-    return scipy.fft.irfft(product, n=size, axis=-1, workers=workers)[..., size - WINDOW_SAMPLES :]
+    return _irfft(product, size, workers)[..., size - WINDOW_SAMPLES :]
 
 
 def _checked_clip(name: str, clip: np.ndarray) -> np.ndarray:
@@ -255,9 +312,11 @@ class AudioRenderer:
 
     Clips are registered once with :meth:`add_clip`. ``rir_for(key)`` returns the binaural RIR
     (2, L) for a cache key (e.g. scene, source, receiver node, heading); the renderer keeps the
-    FFTs of the last ``rir_cache_size`` RIRs and of the last ``segment_cache_size`` clip segments.
-    At FFT size 32000 (a 1-s RIR) an RIR spectrum takes 256 kB and a segment spectrum 128 kB, so
-    the default sizes hold up to about 128 MB. Not thread-safe: use one renderer per thread.
+    FFTs of the last ``rir_cache_size`` RIRs (plus ``RIR_SPECTRA_PER_ENV`` per env of the batch
+    announced with :meth:`make_room_for`) and of the last ``segment_cache_size`` clip segments. At
+    FFT size 32768 (a 1-s RIR) an RIR spectrum takes 262 kB and a segment spectrum 131 kB, so the
+    default sizes hold up to about 134 MB, plus 3.1 MB per announced env, and a buffer of 262 kB per
+    RIR fetched in one batch is kept for the next. Not thread-safe: use one renderer per thread.
 
     Example::
 
@@ -275,10 +334,20 @@ class AudioRenderer:
         workers: int = 1,
     ) -> None:
         self._rir_for = rir_for
+        self._rir_cache_size = rir_cache_size
         self._rir_spectra = _LRU(rir_cache_size)
+        self._rir_padding = _RirPadding()
         self._segment_spectra = _LRU(segment_cache_size)
         self._clips: dict[str, np.ndarray] = {}
         self.workers = workers
+
+    def make_room_for(self, envs: int) -> None:
+        """Let the RIR-spectrum cache hold ``RIR_SPECTRA_PER_ENV`` more spectra per env for a batch
+        of ``envs`` envs; the largest batch announced sets the room (several batches sharing the
+        renderer get less per env, and one that is gone gives none back)."""
+        if envs < 0:
+            raise SavibenchError(f"make_room_for({envs}): the number of envs cannot be negative.")
+        self._rir_spectra.capacity = max(self._rir_spectra.capacity, self._rir_cache_size + RIR_SPECTRA_PER_ENV * envs)
 
     def add_clip(self, clip_id: str, clip: np.ndarray) -> None:
         """Register a mono 16 kHz clip of whole seconds; re-adding identical samples is a no-op."""
@@ -363,7 +432,7 @@ class AudioRenderer:
         sizes = {key: fft_size(rir.shape[1]) for key, rir in rirs.items()}
         for size in set(sizes.values()):
             group = [key for key in missing if sizes[key] == size]
-            spectra = _rir_spectra([rirs[key] for key in group], size, self.workers)
+            spectra = _rfft(self._rir_padding.fill([rirs[key] for key in group], size), self.workers)
             for key, spectrum in zip(group, spectra, strict=True):
                 found[key] = new[key] = spectrum
         return [found[key] for key in keys]
@@ -378,7 +447,7 @@ class AudioRenderer:
         missing = [key for key, spectrum in found.items() if spectrum is None]
         if missing:
             segments = np.stack([clip_segment(self._clip(clip), window, size) for clip, window, _ in missing])
-            spectra = scipy.fft.rfft(segments, axis=-1, workers=self.workers)
+            spectra = _rfft(segments, self.workers)
             for key, spectrum in zip(missing, spectra, strict=True):
                 found[key] = new[key] = spectrum
         return [found[key] for key in keys]
