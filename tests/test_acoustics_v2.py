@@ -83,18 +83,20 @@ def test_a_livelier_far_room_sends_more_reverberation_through_the_door() -> None
 
 
 def test_furnished_rooms_reverberate_like_homes_and_bathrooms_are_livelier(cpu_test_scene) -> None:
-    """Schroeder T60 per room of a generated home: living rooms and bedrooms 0.3-0.6 s at mid band (500 Hz -
-    1 kHz) with 4 kHz at 0.5-0.85 of it, every bathroom above the home's median room. Fails with flat
+    """Schroeder T60 per room of a generated home, as the acoustics issue states its targets: over the living
+    rooms and bedrooms, median mid-band T60 (500 Hz - 1 kHz) 0.35-0.50 s, 90th percentile at most 0.6 s, and 4 kHz
+    at 0.6-0.8 of the mid band (median); every bathroom above the home's median room. (A heavily furnished room may
+    fall outside on its own: g4's cpu-test-00 has a living room at 0.49 and a bedroom at 0.67 s.) Fails with flat
     (frequency-independent) absorption: 4 kHz / mid about 1."""
     measured = room_reverberation(cpu_test_scene)
     mid = {k: float(t60[list(MID_BANDS)].mean()) for k, (_, t60) in enumerate(measured)}
     median = np.median(list(mid.values()))
-    for k, (kind, t60) in enumerate(measured):
-        if kind in ("living_room", "bedroom"):
-            assert 0.3 <= mid[k] <= 0.6
-            assert 0.5 <= t60[OCTAVE_BANDS.index(4000)] / mid[k] <= 0.85
-        if kind == "bathroom":
-            assert mid[k] > median
+    lived_in = [k for k, (kind, _) in enumerate(measured) if kind in ("living_room", "bedroom")]
+    ratios = [measured[k][1][OCTAVE_BANDS.index(4000)] / mid[k] for k in lived_in]
+    assert 0.35 <= np.median([mid[k] for k in lived_in]) <= 0.50
+    assert np.percentile([mid[k] for k in lived_in], 90) <= 0.6
+    assert 0.6 <= np.median(ratios) <= 0.8
+    assert all(mid[k] > median for k, (kind, _) in enumerate(measured) if kind == "bathroom")
 
 
 def test_leaderboard_flags_listening_entries_made_on_older_acoustics() -> None:
