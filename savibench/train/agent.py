@@ -92,15 +92,16 @@ class LearnedAgent(ABC):
                                  "RUN_DIR/best.pt.")
         payload = load_checkpoint(checkpoint, agent=self.name)
         self.observation_keys = tuple(payload.get("observation_keys") or type(self).observation_keys)
+        config = payload.get("config") or {}
+        # The pretrained category predictor's weights are in the checkpoint: its path is not needed again.
         policy = self.build_policy(payload["preset"], self.observation_keys,
-                                   **policy_options((payload.get("config") or {}).get("memory_size")))
+                                   **policy_options(config.get("memory_size"), config.get("ablation")))
         try:
             policy.load_state_dict(payload["policy"])
         except (RuntimeError, KeyError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise SavibenchError(f"checkpoint {str(Path(checkpoint))!r} does not fit agent {self.name!r} "
                                  f"{self.version} ({first}); pass a checkpoint trained with this version.") from None
-        config = payload.get("config") or {}
         stages = list(payload.get("stages") or [])
         budget = {"training_steps": int(payload["steps"]) + sum(int(stage["steps"]) for stage in stages),
                   "training_task": payload.get("task"),
@@ -111,6 +112,8 @@ class LearnedAgent(ABC):
         if stages:  # a later stage: its budget counts every stage's env steps
             budget["training_stage_steps"] = [int(stage["steps"]) for stage in stages] + [int(payload["steps"])]
             budget["training_frozen"] = list(config.get("freeze") or [])
+        if config.get("ablation"):
+            budget["training_ablation"] = config["ablation"]
         if payload.get("label_keys"):
             budget["training_labels"] = list(payload["label_keys"])
         return policy.eval(), budget

@@ -106,7 +106,10 @@ class LocationPredictor(nn.Module):
 
     def forward(self, spectrogram: torch.Tensor, category: torch.Tensor | None = None) -> torch.Tensor:
         """The observed spectrogram (and, with ``category_input``, the one-hot target category) -> (B, 2)."""
-        levels = audio_levels(spectrogram)
+        return self.from_levels(audio_levels(spectrogram), category)
+
+    def from_levels(self, levels: torch.Tensor, category: torch.Tensor | None = None) -> torch.Tensor:
+        """As :meth:`forward`, from the spectrogram's :func:`~savibench.train.encoders.audio_levels`."""
         if self.category_input:
             planes = category.float()[:, None, None, :].expand(*levels.shape[:3], category.shape[-1])
             levels = torch.cat([levels, planes], dim=-1)
@@ -122,4 +125,8 @@ class CategoryPredictor(nn.Module):
 
     def forward(self, spectrogram: torch.Tensor) -> torch.Tensor:
         """The observed spectrogram -> category logits (B, 21)."""
-        return self.net(audio_levels(spectrogram))
+        return self.from_levels(audio_levels(spectrogram))
+
+    def from_levels(self, levels: torch.Tensor) -> torch.Tensor:
+        """As :meth:`forward`, from the spectrogram's :func:`~savibench.train.encoders.audio_levels`."""
+        return self.net(levels)

@@ -89,10 +89,14 @@ class RolloutObjective:
             self.optimizer = torch.optim.Adam(self.parameters, lr=self.lr, eps=self.adam_eps)
 
 
-def policy_options(memory_size: int | None) -> dict:
+def policy_options(memory_size: int | None = None, ablation: str | None = None,
+                   category_checkpoint: str | None = None) -> dict:
     """The keyword arguments of an agent's ``build_policy`` beyond preset and keys: only what was asked for, so
-    agents without a memory keep their two-argument ``build_policy``."""
-    return {} if memory_size is None else {"memory_size": int(memory_size)}
+    agents without a memory (or ablations, or a pretrained category predictor) keep their two-argument
+    ``build_policy``."""
+    options = {"memory_size": None if memory_size is None else int(memory_size), "ablation": ablation,
+               "category_checkpoint": category_checkpoint}
+    return {key: value for key, value in options.items() if value is not None}
 
 
 def policy_inputs(observations: dict[str, np.ndarray], privileged: dict[str, np.ndarray],
@@ -256,12 +260,14 @@ class RecurrentActorCritic(ActorCritic):
     """Observation encoder -> GRU state encoder -> categorical policy over the 4 actions and a value.
     Its state is ``{"hidden": (N, H)}``."""
 
-    def __init__(self, encoder: nn.Module, hidden_size: int, num_actions: int = NUM_ACTIONS, can_stop: bool = True):
+    def __init__(self, encoder: nn.Module, hidden_size: int, num_actions: int = NUM_ACTIONS, can_stop: bool = True,
+                 extra_inputs: int = 0):
+        """``extra_inputs``: features a subclass concatenates to the encoder's before the GRU."""
         super().__init__()
         self.encoder = encoder
         self.can_stop = can_stop
         self.hidden_size = hidden_size
-        self.state_encoder = GRUStateEncoder(encoder.output_size, hidden_size)
+        self.state_encoder = GRUStateEncoder(encoder.output_size + extra_inputs, hidden_size)
         self.actor, self.critic = actor_critic_heads(hidden_size, num_actions)
 
     def initial_state(self, num_envs: int) -> State:

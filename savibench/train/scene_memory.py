@@ -29,6 +29,7 @@ import torch
 from torch import nn
 
 from savibench.errors import unknown
+from savibench.sim.semantics import CATEGORIES
 from savibench.train.descriptor import SpectrogramResNet
 from savibench.train.encoders import AudioEncoder, NetworkSizes, VisualEncoder, audio_levels
 from savibench.train.memory import empty_memory, memory_windows
@@ -80,9 +81,10 @@ def memory_sizes(preset: str) -> MemorySizes:
 
 
 class StepEncoder(nn.Module):
-    """One step's element without its pose: [f_I(RGB) | f_I(depth) | action embedding | f_B(audio)]."""
+    """One step's element without its pose: [f_I(RGB) | f_I(depth) | action embedding | f_B(audio)], plus the
+    target's one-hot category (the distractor task's ``category`` observation) when built ``with_category``."""
 
-    def __init__(self, sizes: MemorySizes):
+    def __init__(self, sizes: MemorySizes, with_category: bool = False):
         super().__init__()
         view = (64, 64)
         self.rgb = nn.Sequential(SpectrogramResNet(3, sizes.visual_embedding, sizes.visual_widths, view), nn.ReLU())
@@ -91,19 +93,26 @@ class StepEncoder(nn.Module):
         audio = NetworkSizes(visual_channels=(1, 1, 1), audio_channels=sizes.audio_channels,
                              embedding=sizes.audio_embedding, hidden=1)
         self.audio = AudioEncoder(audio)
-        self.output_size = sizes.element
+        self.with_category = with_category
+        self.output_size = sizes.element + (len(CATEGORIES) if with_category else 0)
 
-    @staticmethod
-    def prepare(observations: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """Observation tensors -> the RGB in [0, 1], depth, audio levels, pose and previous action."""
+    def prepare(self, observations: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Observation tensors -> the RGB in [0, 1], depth, audio levels, pose, previous action (and category)."""
         view = VisualEncoder.prepare(observations["rgb"], observations["depth"])
-        return {"rgb": view[..., :3], "depth": view[..., 3:], "audio_levels": audio_levels(observations["spectrogram"]),
-                "pose": observations["pose"].float(), PREVIOUS_ACTION: observations[PREVIOUS_ACTION]}
+        prepared = {"rgb": view[..., :3], "depth": view[..., 3:],
+                    "audio_levels": audio_levels(observations["spectrogram"]), "pose": observations["pose"].float(),
+                    PREVIOUS_ACTION: observations[PREVIOUS_ACTION]}
+        if self.with_category:
+            prepared["category"] = observations["category"].float()
+        return prepared
 
     def forward(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Prepared inputs (B, ...) -> elements (B, element width)."""
-        return torch.cat([self.rgb(inputs["rgb"]), self.depth(inputs["depth"]),
-                          self.action(inputs[PREVIOUS_ACTION].long()), self.audio(inputs["audio_levels"])], dim=-1)
+        """Prepared inputs (B, ...) -> elements (B, output_size)."""
+        parts = [self.rgb(inputs["rgb"]), self.depth(inputs["depth"]), self.action(inputs[PREVIOUS_ACTION].long()),
+                 self.audio(inputs["audio_levels"])]
+        if self.with_category:
+            parts.append(inputs["category"].float())
+        return torch.cat(parts, dim=-1)
 
 
 def relative_poses(memory_poses: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
@@ -122,44 +131,96 @@ def relative_poses(memory_poses: torch.Tensor, current: torch.Tensor) -> torch.T
 
 class SceneMemoryPolicy(ActorCritic):
     """The scene-memory transformer (module docstring); the decoder query is the current fused element.
-    State: ``memory`` (N, M, element + 4) with the raw poses last, ``valid`` (N, M)."""
+    State: ``memory`` (N, M, element + 4) with the raw poses last, ``valid`` (N, M), and whatever a subclass's
+    :meth:`query` carries (:meth:`query_state`).
+
+    When every encoder part is frozen (stage 2), :meth:`prepare` runs the encoder once per observation and the
+    stored input is the element itself (``element``): the PPO update then never re-encodes the images of the
+    rollout, and the rollout holds 148 floats a step instead of the 64x64 RGB-D view. The result is the same as
+    encoding in the forward pass, since frozen parts have no gradient."""
 
     reads_previous_action = True
+    kept_when_frozen: tuple[str, ...] = ("pose",)  # prepared inputs kept beside ``element`` (subclasses add theirs)
 
-    def __init__(self, sizes: MemorySizes, memory_size: int, can_stop: bool = True):
+    def __init__(self, sizes: MemorySizes, memory_size: int, can_stop: bool = True, with_category: bool = False):
         super().__init__()
         self.sizes, self.memory_size, self.can_stop = sizes, memory_size, can_stop
-        self.encoder = StepEncoder(sizes)
+        self.encoder = StepEncoder(sizes, with_category)
         self.pose_encoder = nn.Linear(RELATIVE_POSE_SIZE, sizes.pose_embedding)
-        self.fusion = nn.Sequential(nn.Linear(sizes.element + sizes.pose_embedding, sizes.model), nn.ReLU(),
-                                    nn.Linear(sizes.model, sizes.model))
+        self.fusion = nn.Sequential(nn.Linear(self.encoder.output_size + sizes.pose_embedding, sizes.model),
+                                    nn.ReLU(), nn.Linear(sizes.model, sizes.model))
         self.transformer = nn.Transformer(sizes.model, sizes.heads, num_encoder_layers=1, num_decoder_layers=1,
                                           dim_feedforward=sizes.feedforward, dropout=0.0, batch_first=True)
         self.actor, self.critic = actor_critic_heads(sizes.model, NUM_ACTIONS)
 
+    @property
+    def encoder_frozen(self) -> bool:
+        """Whether no encoder parameter trains (stage 2), so elements can be computed once, in :meth:`prepare`."""
+        return not any(parameter.requires_grad for parameter in self.encoder.parameters())
+
+    @torch.no_grad()
+    def prepare(self, observations: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """The encoder's prepared inputs; with the encoder frozen, the ``element`` instead of the images."""
+        prepared = self.encoder.prepare(observations)
+        if not self.encoder_frozen:
+            return prepared
+        lead = prepared["pose"].shape[:-1]
+        flat = {key: value.flatten(0, len(lead) - 1) for key, value in prepared.items()}
+        element = self.encoder(flat).view(*lead, -1)
+        return {"element": element, **{key: prepared[key] for key in self.kept_when_frozen if key in prepared}}
+
     def initial_state(self, num_envs: int) -> State:
-        return empty_memory(num_envs, self.memory_size, self.sizes.element + POSE_SIZE, self.critic.weight.device)
+        device = self.critic.weight.device
+        return {**empty_memory(num_envs, self.memory_size, self.encoder.output_size + POSE_SIZE, device),
+                **self.query_state(num_envs, device)}
+
+    def query_state(self, num_envs: int, device: torch.device) -> State:
+        """The state the query carries besides the memory (none for SMT+Audio)."""
+        return {}
+
+    def elements(self, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Prepared inputs (T, N, ...) -> memory elements (T, N, element + 4), raw pose last."""
+        if "element" in inputs:
+            return torch.cat([inputs["element"], inputs["pose"]], dim=-1)
+        steps, num_envs = inputs["pose"].shape[:2]
+        flat = {key: value.flatten(0, 1) for key, value in inputs.items()}
+        return torch.cat([self.encoder(flat), flat["pose"]], dim=-1).view(steps, num_envs, -1)
+
+    def _project(self, elements: torch.Tensor) -> torch.Tensor:
+        """Elements (..., element + 4) -> (..., d + 4): the fusion's first layer applied to the element part
+        (with its bias), the raw pose kept. Linear, so done once per element rather than once per window slot."""
+        first, width = self.fusion[0], self.encoder.output_size
+        return torch.cat([nn.functional.linear(elements[..., :width], first.weight[:, :width], first.bias),
+                          elements[..., width:]], dim=-1)
 
     def fuse(self, windows: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
-        """Memory windows (T, N, M, element + 4) seen from poses (T, N, 4) -> fused elements (T, N, M, d)."""
-        relative = self.pose_encoder(relative_poses(windows[..., -POSE_SIZE:], poses))
-        return self.fusion(torch.cat([windows[..., :-POSE_SIZE], relative], dim=-1))
+        """Projected memory windows (T, N, M, d + 4) seen from poses (T, N, 4) -> fused elements (T, N, M, d):
+        Linear(element | Linear(relative pose)) -> ReLU -> Linear, the pose's two linear maps composed."""
+        pose_weight = self.fusion[0].weight[:, self.encoder.output_size:]  # (d, pose embedding)
+        relative = nn.functional.linear(relative_poses(windows[..., -POSE_SIZE:], poses),
+                                        pose_weight @ self.pose_encoder.weight, pose_weight @ self.pose_encoder.bias)
+        return self.fusion[2](torch.relu(windows[..., :-POSE_SIZE] + relative))
 
-    def query(self, fused: torch.Tensor, inputs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """The decoder query (T, N, d): the current step's fused element (SMT+Audio)."""
-        return fused[..., -1, :]
+    def query(self, fused: torch.Tensor, inputs: dict[str, torch.Tensor], state: State, masks: torch.Tensor
+              ) -> tuple[torch.Tensor, State, dict[str, torch.Tensor]]:
+        """The decoder query (T, N, d), the query's state after the sequence and auxiliary outputs: here the
+        current step's fused element (SMT+Audio)."""
+        return fused[..., -1, :], {}, {}
 
     def forward(self, inputs: dict[str, torch.Tensor], state: State, masks: torch.Tensor) -> PolicyOutput:
         steps, num_envs = masks.shape
-        flat = {key: value.flatten(0, 1) for key, value in inputs.items()}
-        elements = torch.cat([self.encoder(flat), flat["pose"]], dim=-1).view(steps, num_envs, -1)
-        windows, valid, state = memory_windows(state, elements, masks)
+        elements = self.elements(inputs)
+        memory = {"memory": state["memory"], "valid": state["valid"]}
+        _, _, next_memory = memory_windows(memory, elements, masks)
+        projected = {"memory": self._project(memory["memory"]), "valid": memory["valid"]}
+        windows, valid, _ = memory_windows(projected, self._project(elements), masks)
         fused = self.fuse(windows, inputs["pose"])
         size = windows.shape[2]
         padding = ~valid.reshape(steps * num_envs, size)
         encoded = self.transformer.encoder(fused.reshape(steps * num_envs, size, -1), src_key_padding_mask=padding)
-        query = self.query(fused, inputs).reshape(steps * num_envs, 1, -1)
-        decoded = self.transformer.decoder(query, encoded, memory_key_padding_mask=padding)
+        query, query_state, aux = self.query(fused, inputs, state, masks)
+        decoded = self.transformer.decoder(query.reshape(steps * num_envs, 1, -1), encoded,
+                                           memory_key_padding_mask=padding)
         decoded = decoded.view(steps, num_envs, -1)
-        return PolicyOutput(self.mask_stop(self.actor(decoded)), self.critic(decoded).squeeze(-1), state, {})
-
+        return PolicyOutput(self.mask_stop(self.actor(decoded)), self.critic(decoded).squeeze(-1),
+                            {**next_memory, **query_state}, aux)

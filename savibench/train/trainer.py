@@ -97,6 +97,8 @@ class TrainConfig:
     freeze: tuple[str, ...] = ()  # policy parts whose parameters do not train
     reinit: tuple[str, ...] = ()  # policy parts left freshly initialised when starting --init-from
     memory_size: int | None = None  # a memory policy's s_M (None: the agent's default; SAVi's stage 1 uses 1)
+    ablation: str | None = None  # a named variant of the agent (SAVi's ablations), recorded with the run
+    category_checkpoint: str | None = None  # SAVi's pretrained category predictor (None: the shipped one)
 
     def resolved(self) -> TrainConfig:
         """This configuration with the preset's defaults filled in, checked."""
@@ -130,14 +132,18 @@ class TrainConfig:
                       **{key: tuple(data.get(key) or ()) for key in ("freeze", "reinit")}})
 
 
-def trainable_agent(name: str, task: Task) -> tuple[type, tuple[str, ...]]:
-    """The class of learning agent ``name`` and the observation keys its policy reads on ``task`` (its
-    ``observation_keys_for`` the task's, else its declared ones); one-line errors for an agent that does
-    not train or needs an observation the task does not give."""
+def trainable_agent(name: str, task: Task, ablation: str | None = None) -> tuple[type, tuple[str, ...]]:
+    """The class of learning agent ``name`` (of its ``ablation``, if any) and the observation keys its policy reads
+    on ``task`` (its ``observation_keys_for`` the task's, else its declared ones); one-line errors for an agent
+    that does not train, has no such ablation or needs an observation the task does not give."""
     agent_class = get_plugin(name).load()
     if not getattr(agent_class, "trains", False):
         raise SavibenchError(f"agent {name!r} does not train (its class has trains = False); "
                              "choose a learning agent, e.g. chen or objectgoal.")
+    if ablation is not None:
+        if not hasattr(agent_class, "with_ablation"):
+            raise SavibenchError(f"agent {name!r} has no ablations; leave --ablation out (savi has them).")
+        agent_class = agent_class.with_ablation(ablation)
     task.require_observations(agent_class.observation_keys, f"agent {name!r}")
     check_label_keys(agent_class)
     keys_for = getattr(agent_class, "observation_keys_for", None)
@@ -169,7 +175,7 @@ class Trainer:
         self.workers = workers or Workers()
         self.run_dir = RunDirectory(run_dir)
         task = load_task(config.task)
-        self.agent_class, self.observation_keys = trainable_agent(config.agent, task)
+        self.agent_class, self.observation_keys = trainable_agent(config.agent, task, config.ablation)
         self.label_keys = check_label_keys(self.agent_class)
         self.task_name = task.name
         wanted = {"agent": config.agent, "task": self.task_name, "preset": config.preset}
@@ -212,8 +218,8 @@ class Trainer:
         config = self.config
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(config.seed)
-            policy = self.agent_class.build_policy(config.preset, self.observation_keys,
-                                                   **policy_options(config.memory_size))
+            policy = self.agent_class.build_policy(config.preset, self.observation_keys, **policy_options(
+                config.memory_size, config.ablation, config.category_checkpoint))
         stages: list[dict] = list(saved.get("stages") or []) if saved is not None else []
         if config.init_from and saved is None:
             payload = init_policy(policy, config.init_from, config.agent, config.preset, config.reinit)
