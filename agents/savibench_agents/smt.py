@@ -15,8 +15,10 @@ Two stages, as the official recipe (SoundSpaces' ``savi_pretraining.yaml`` -> ``
 
 Stage 1 trains everything with a memory of 1 step; stage 2 remembers 150, freezes the encoders and the action
 embedding, re-initialises the pose encoding, the fusion and the transformer, and keeps the heads. The budget
-of the stage-2 checkpoint counts both stages. On the distractor task (not built yet) the paper appends the
-target's one-hot category to the memory features.
+of the stage-2 checkpoint counts both stages. ``savibench train --agent smt --out OUT`` runs both: stage 1 on the
+first half of ``--steps`` into ``OUT/stage-1``, stage 2 from its best checkpoint into ``OUT``
+(:mod:`savibench.train.stages`). On the distractor task the target's one-hot category (the ``category``
+observation) is appended to every memory element, as the paper does for every agent.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ class SMTAgent(LearnedAgent):
     version = "1.0"
     observation_keys: tuple[str, ...] = ("rgb", "depth", "spectrogram", "pose")
     privileged_keys: tuple[str, ...] = ()
+    optional_observation_keys: tuple[str, ...] = ("category",)
     default_checkpoint = None
     stage_two_freeze = ("encoder.rgb", "encoder.depth", "encoder.audio", "encoder.action")
     stage_two_reinit = ("pose_encoder", "fusion", "transformer")
@@ -39,5 +42,7 @@ class SMTAgent(LearnedAgent):
     @classmethod
     def build_policy(cls, preset: str, observation_keys: tuple[str, ...] | None = None,
                      memory_size: int = STAGE_MEMORY[2]) -> SceneMemoryPolicy:
-        """A fresh scene-memory policy with ``preset``'s widths remembering ``memory_size`` steps."""
-        return SceneMemoryPolicy(memory_sizes(preset), memory_size)
+        """A fresh scene-memory policy with ``preset``'s widths remembering ``memory_size`` steps (the target's
+        category appended to its elements if ``category`` is among the keys)."""
+        with_category = "category" in (observation_keys or ())
+        return SceneMemoryPolicy(memory_sizes(preset), memory_size, with_category=with_category)

@@ -95,10 +95,24 @@ def train_command(
                                     "(SAVi/SMT: 1 in stage 1, 150 in stage 2; default: the agent's)."),
     reinit: list[str] = typer.Option([], "--reinit", help="A policy part left freshly initialised with --init-from "
                                      "(repeatable)."),
+    ablation: str = typer.Option(None, "--ablation", help="A named variant of the agent (savi: c-only, l-only, "
+                                 "no-aggregation, gru, oracle-descriptor, random-category, off-policy), recorded "
+                                 "with the run and its results."),
+    category_checkpoint: Path = typer.Option(None, "--category-checkpoint", help="savi: the pretrained category "
+                                             "predictor (a `savibench data train --module category` best.pt; "
+                                             "default: the shipped one)."),
 ) -> None:
-    """Train a learning agent with PPO; under `torchrun --nproc_per_node=P` with DD-PPO over P workers."""
+    """Train a learning agent with PPO; under `torchrun --nproc_per_node=P` with DD-PPO over P workers.
+
+    A two-stage agent (savi, smt) trains both stages when no stage option (--memory-size, --init-from, --freeze,
+    --reinit) is given: stage 1 (memory 1) on half of --steps in OUT/stage-1, stage 2 from its best checkpoint in
+    OUT, the final budget counting both."""
+    import dataclasses
+
+    from savibench.agents import get_plugin
     from savibench.errors import check_at_least
     from savibench.train.distributed import Workers
+    from savibench.train.stages import stage_one_result, stage_runs
     from savibench.train.trainer import TrainConfig, Trainer
 
     for option, value, minimum in (("--steps", steps, 1), ("--envs", envs, 1), ("--seed", seed, 0),
@@ -108,34 +122,45 @@ def train_command(
     config = TrainConfig(agent=agent, task=task, preset=preset, steps=steps, num_envs=envs, seed=seed,
                          episodes=episodes, val_every=val_every, val_episodes=val_episodes, device=device,
                          stop_warmup=stop_warmup, init_from=str(init_from) if init_from else None,
-                         freeze=tuple(freeze), reinit=tuple(reinit), memory_size=memory_size)
+                         freeze=tuple(freeze), reinit=tuple(reinit), memory_size=memory_size, ablation=ablation,
+                         category_checkpoint=str(category_checkpoint) if category_checkpoint else None)
     workers = Workers.from_environment(device)
     try:
-        trainer = Trainer(config, out, resume=resume, workers=workers)
-        resolved = trainer.config
-        title = (f"{agent} on {trainer.task_name} ({resolved.preset} preset, {workers.world_size} worker"
-                 f"{'s' if workers.distributed else ''} x {resolved.num_envs} envs, seed {resolved.seed})")
-        view = TrainingView(title, resolved.steps)
-        main = workers.is_main
-        if trainer.steps >= resolved.steps:
-            if main:
-                console.print(f"{out} is already trained to {trainer.steps:,} steps; raise --steps to continue it.")
-            return
-        if trainer.update and main:
-            console.print(f"resuming {out} after update {trainer.update} ({trainer.steps:,} steps)")
-        quiet = not main or bool(os.environ.get("SAVIBENCH_NO_PROGRESS"))
-        if quiet or console.is_terminal:
-            with contextlib.nullcontext() if quiet else Live(view, console=console, refresh_per_second=2):
-                trainer.run(on_record=view.add)
-        else:  # a log, not a terminal: a live view would print nothing until the end
-            _train_logged(trainer, view, f"training {agent} on {trainer.task_name}", resolved.steps)
-        if main:
-            if quiet or not console.is_terminal:
-                console.print(view.__rich__())
-            console.print(f"wrote {out / 'checkpoint.pt'}, {out / 'metrics.jsonl'}"
-                          + (f", {out / 'best.pt'}" if (out / "best.pt").exists() else ""))
+        runs = stage_runs(config, out, get_plugin(agent).load())
+        for index, (stage_config, stage_out) in enumerate(runs):
+            if index:
+                stage_config = dataclasses.replace(stage_config, init_from=stage_one_result(runs[0][1]))
+            stage = f"stage {index + 1} of {len(runs)}: " if len(runs) > 1 else ""
+            _train_run(Trainer(stage_config, stage_out, resume=resume, workers=workers), stage_out, stage)
     finally:
         workers.close()
+
+
+def _train_run(trainer, out: Path, stage: str) -> None:
+    """Run one trainer to its budget with a live view (or plain lines in a log)."""
+    resolved, workers = trainer.config, trainer.workers
+    title = (f"{stage}{resolved.agent}{'/' + resolved.ablation if resolved.ablation else ''} on {trainer.task_name} "
+             f"({resolved.preset} preset, {workers.world_size} worker{'s' if workers.distributed else ''} x "
+             f"{resolved.num_envs} envs, seed {resolved.seed})")
+    view = TrainingView(title, resolved.steps)
+    main = workers.is_main
+    if trainer.steps >= resolved.steps:
+        if main:
+            console.print(f"{out} is already trained to {trainer.steps:,} steps; raise --steps to continue it.")
+        return
+    if trainer.update and main:
+        console.print(f"resuming {out} after update {trainer.update} ({trainer.steps:,} steps)")
+    quiet = not main or bool(os.environ.get("SAVIBENCH_NO_PROGRESS"))
+    if quiet or console.is_terminal:
+        with contextlib.nullcontext() if quiet else Live(view, console=console, refresh_per_second=2):
+            trainer.run(on_record=view.add)
+    else:  # a log, not a terminal: a live view would print nothing until the end
+        _train_logged(trainer, view, f"training {resolved.agent} on {trainer.task_name}", resolved.steps)
+    if main:
+        if quiet or not console.is_terminal:
+            console.print(view.__rich__())
+        console.print(f"wrote {out / 'checkpoint.pt'}, {out / 'metrics.jsonl'}"
+                      + (f", {out / 'best.pt'}" if (out / "best.pt").exists() else ""))
 
 
 def _train_logged(trainer, view: TrainingView, description: str, total_steps: int) -> None:

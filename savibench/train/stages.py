@@ -7,18 +7,28 @@ policy, except those of re-initialised parts, which keep the fresh initialisatio
 differs outside a re-initialised part is refused in one line (a checkpoint of another preset, say). The
 new run's budget counts the earlier stages' env steps too (:func:`stage_record`), so a two-stage agent's
 results say what it cost in all.
+
+An agent that declares its second stage (``stage_two_freeze`` and ``stage_two_reinit``: SAVi, SMT+Audio) trains
+both from one ``savibench train`` when no stage option is given (:func:`stage_runs`): stage 1 with a memory of 1
+on :data:`STAGE_ONE_SHARE` of the budget in ``OUT/stage-1``, then stage 2 in ``OUT`` from stage 1's best
+checkpoint (its latest if it never validated), freezing and re-initialising the declared parts.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from pathlib import Path
 
 from torch import nn
 
 from savibench.errors import SavibenchError
-from savibench.train import CHECKPOINT_NAME
+from savibench.train import BEST_NAME, CHECKPOINT_NAME
 from savibench.train.checkpoint import load_checkpoint
+from savibench.train.scene_memory import STAGE_MEMORY
+
+STAGE_ONE_SHARE = 0.5  # of the env-step budget, for stage 1 of a two-stage agent (the rest is stage 2's)
+STAGE_ONE_DIR = "stage-1"  # stage 1's run directory inside OUT
 
 
 def check_parts(policy: nn.Module, names: tuple[str, ...], option: str) -> dict[str, nn.Module]:
@@ -80,3 +90,34 @@ def stage_record(checkpoint: str, payload: dict, freeze: tuple[str, ...], reinit
     earlier = list(payload.get("stages") or [])
     return [*earlier, {"steps": int(payload["steps"]), "task": payload.get("task"),
                        "checkpoint_sha256": digest, "next_freeze": list(freeze), "next_reinit": list(reinit)}]
+
+
+def two_stage(config, agent_class: type) -> bool:
+    """Whether ``savibench train`` runs both stages of ``agent_class``: it declares a second stage, its policy has
+    a memory (not the GRU ablation) and no stage option (memory size, init-from, freeze, reinit) was given."""
+    declared = hasattr(agent_class, "stage_two_freeze") and hasattr(agent_class, "stage_two_reinit")
+    by_hand = config.memory_size is not None or config.init_from or config.freeze or config.reinit
+    return declared and not by_hand and config.ablation != "gru"
+
+
+def stage_runs(config, out: Path, agent_class: type) -> list[tuple[object, Path]]:
+    """The (configuration, run directory) of each run ``savibench train`` makes for ``config``: one, or the two
+    stages (module docstring); stage 2's ``init_from`` is stage 1's directory, resolved by :func:`stage_one_result`
+    once stage 1 has run. ``config`` is a :class:`~savibench.train.trainer.TrainConfig`."""
+    if not two_stage(config, agent_class):
+        return [(config, Path(out))]
+    total = config.resolved().steps
+    first = max(1, round(total * STAGE_ONE_SHARE))
+    if total - first < 1:
+        raise SavibenchError(f"--steps {total} is too few for two stages; give at least 2.")
+    stage_one = dataclasses.replace(config, steps=first, memory_size=STAGE_MEMORY[1])
+    stage_two = dataclasses.replace(config, steps=total - first, init_from=str(Path(out) / STAGE_ONE_DIR),
+                                    freeze=tuple(agent_class.stage_two_freeze),
+                                    reinit=tuple(agent_class.stage_two_reinit))
+    return [(stage_one, Path(out) / STAGE_ONE_DIR), (stage_two, Path(out))]
+
+
+def stage_one_result(run_dir: Path) -> str:
+    """The checkpoint stage 2 starts from: ``run_dir``'s best, else its latest."""
+    best = Path(run_dir) / BEST_NAME
+    return str(best if best.exists() else Path(run_dir) / CHECKPOINT_NAME)
