@@ -293,7 +293,7 @@ class GoalDescriptorPolicy(_ReadsDescriptor, SceneMemoryPolicy):
     def query_state(self, num_envs: int, device: torch.device) -> State:
         return self.descriptor.initial_state(num_envs, device)
 
-    def query(self, fused: torch.Tensor, inputs: dict[str, torch.Tensor], state: State, masks: torch.Tensor
+    def query(self, inputs: dict[str, torch.Tensor], state: State, masks: torch.Tensor
               ) -> tuple[torch.Tensor, State, dict[str, torch.Tensor]]:
         """D_t zero-padded to the model width, f_λ's state after the sequence, and D_t as ``goal_descriptor``."""
         descriptor, goal_state = self.descriptor(inputs, {key: state[key] for key in empty_goal_state(0)}, masks)

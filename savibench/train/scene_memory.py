@@ -45,6 +45,8 @@ from savibench.train.policy import (
 POSE_SIZE = 4  # forward, rightward, heading, step
 RELATIVE_POSE_SIZE = 5  # x, y, cos, sin, exp(-t)
 STAGE_MEMORY = {1: 1, 2: 150}  # s_M per training stage
+LENGTH_GROUPS = 8  # groups of windows of similar length the memory is read in (SceneMemoryPolicy.read_memory)
+MIN_GROUP_ROWS = 32  # fewer windows than this per group are not worth splitting further
 
 
 @dataclass(frozen=True)
@@ -194,18 +196,18 @@ class SceneMemoryPolicy(ActorCritic):
                           elements[..., width:]], dim=-1)
 
     def fuse(self, windows: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
-        """Projected memory windows (T, N, M, d + 4) seen from poses (T, N, 4) -> fused elements (T, N, M, d):
+        """Projected memory windows (..., M, d + 4) seen from poses (..., 4) -> fused elements (..., M, d):
         Linear(element | Linear(relative pose)) -> ReLU -> Linear, the pose's two linear maps composed."""
         pose_weight = self.fusion[0].weight[:, self.encoder.output_size:]  # (d, pose embedding)
         relative = nn.functional.linear(relative_poses(windows[..., -POSE_SIZE:], poses),
                                         pose_weight @ self.pose_encoder.weight, pose_weight @ self.pose_encoder.bias)
         return self.fusion[2](torch.relu(windows[..., :-POSE_SIZE] + relative))
 
-    def query(self, fused: torch.Tensor, inputs: dict[str, torch.Tensor], state: State, masks: torch.Tensor
-              ) -> tuple[torch.Tensor, State, dict[str, torch.Tensor]]:
-        """The decoder query (T, N, d), the query's state after the sequence and auxiliary outputs: here the
-        current step's fused element (SMT+Audio)."""
-        return fused[..., -1, :], {}, {}
+    def query(self, inputs: dict[str, torch.Tensor], state: State, masks: torch.Tensor
+              ) -> tuple[torch.Tensor | None, State, dict[str, torch.Tensor]]:
+        """The decoder query (T, N, d), the query's state after the sequence and auxiliary outputs. None (as
+        here, SMT+Audio) queries with the current step's own fused element."""
+        return None, {}, {}
 
     def forward(self, inputs: dict[str, torch.Tensor], state: State, masks: torch.Tensor) -> PolicyOutput:
         steps, num_envs = masks.shape
@@ -214,13 +216,32 @@ class SceneMemoryPolicy(ActorCritic):
         _, _, next_memory = memory_windows(memory, elements, masks)
         projected = {"memory": self._project(memory["memory"]), "valid": memory["valid"]}
         windows, valid, _ = memory_windows(projected, self._project(elements), masks)
-        fused = self.fuse(windows, inputs["pose"])
-        size = windows.shape[2]
-        padding = ~valid.reshape(steps * num_envs, size)
-        encoded = self.transformer.encoder(fused.reshape(steps * num_envs, size, -1), src_key_padding_mask=padding)
-        query, query_state, aux = self.query(fused, inputs, state, masks)
-        decoded = self.transformer.decoder(query.reshape(steps * num_envs, 1, -1), encoded,
-                                           memory_key_padding_mask=padding)
-        decoded = decoded.view(steps, num_envs, -1)
+        query, query_state, aux = self.query(inputs, state, masks)
+        decoded = self.read_memory(windows, valid.sum(-1), inputs["pose"], query)
         return PolicyOutput(self.mask_stop(self.actor(decoded)), self.critic(decoded).squeeze(-1),
                             {**next_memory, **query_state}, aux)
+
+    def read_memory(self, windows: torch.Tensor, lengths: torch.Tensor, poses: torch.Tensor,
+                    query: torch.Tensor | None) -> torch.Tensor:
+        """Projected windows (T, N, M, d + 4) whose last ``lengths`` (T, N) slots are valid, poses (T, N, 4) and the
+        query (T, N, d) or None -> the decoder's output (T, N, d).
+
+        The valid slots of a window are always its last ones (the current episode's latest steps), so the
+        padding is cut away: windows are sorted by length into :data:`LENGTH_GROUPS` groups, each fused, encoded
+        and decoded over its own longest window only. Padded keys are masked anyway, so the result is the same
+        as over all M slots; early in training, when episodes are short, it costs a fraction."""
+        steps, num_envs, size = windows.shape[:3]
+        lengths = lengths.flatten()
+        order = torch.argsort(lengths)
+        decoded = windows.new_empty(steps * num_envs, self.sizes.model)
+        for rows in order.tensor_split(min(LENGTH_GROUPS, max(1, len(order) // MIN_GROUP_ROWS))):
+            if not len(rows):
+                continue
+            kept = int(lengths[rows].max())
+            t, n = rows // num_envs, rows % num_envs
+            fused = self.fuse(windows[t, n, size - kept:], poses[t, n])  # (rows, kept, d)
+            padding = torch.arange(kept, device=rows.device) < (kept - lengths[rows])[:, None]
+            encoded = self.transformer.encoder(fused, src_key_padding_mask=padding)
+            group_query = fused[:, -1:] if query is None else query[t, n].unsqueeze(1)
+            decoded[rows] = self.transformer.decoder(group_query, encoded, memory_key_padding_mask=padding)[:, 0]
+        return decoded.view(steps, num_envs, -1)
