@@ -274,13 +274,16 @@ def no_entries(task: str, root: Path) -> SavibenchError:
 
 
 def entry_label(entry: dict) -> str:
-    """How an entry is named in tables and on the command line: agent, plus '+perfect-stopping' if used."""
-    return entry["agent"] + ("+perfect-stopping" if entry["perfect_stopping"] else "")
+    """How an entry is named in tables and on the command line: agent, '/VARIANT' for a named variant (e.g.
+    'savi/c-only', an ablation), plus '+perfect-stopping' if used."""
+    variant = f"/{entry['variant']}" if entry.get("variant") else ""
+    return entry["agent"] + variant + ("+perfect-stopping" if entry["perfect_stopping"] else "")
 
 
 def _entry(results: dict, stored: str, status: str, detail: str) -> dict:
     return {
         "task": results["task"], "agent": results["agent"]["name"], "agent_version": results["agent"]["version"],
+        **({"variant": results["agent"]["variant"]} if results["agent"].get("variant") else {}),
         "aggregate": results["aggregate"], "budget": results["budget"], "results": stored,
         "status": status, "status_detail": detail, "privileged_keys": list(results["privileged_keys"]),
         "perfect_stopping": bool(results["perfect_stopping"]), "num_episodes": len(results["episodes"]),

@@ -6,7 +6,8 @@ updates; the share of time the learner waits for the env worker, spends in the p
 rollout and in the PPO update, and how busy the env worker is (it overlaps with the policy); peak
 memory; the FLOPs the policy spends per env step (rollout forward plus the update's forward and
 backward passes, counted with ``torch.utils.flop_counter.FlopCounterMode``), and what that amounts
-to in GFLOP/s against a measured matmul peak on the same threads.
+to in GFLOP/s against a measured matmul peak on the same threads. A two-stage agent (SAVi, SMT+Audio) is timed
+in one of its stages, stage 2 (memory 150, encoders frozen) by default.
 """
 
 from __future__ import annotations
@@ -20,6 +21,9 @@ import time
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from savibench.agents import get_plugin
+from savibench.errors import SavibenchError
+from savibench.train.scene_memory import STAGE_MEMORY
 from savibench.train.trainer import TrainConfig, Trainer
 
 MATMUL_SIZE = 2048
@@ -40,13 +44,32 @@ def matmul_peak_gflops(threads: int, repeats: int = 8) -> float:
     return 2 * MATMUL_SIZE**3 / best / 1e9
 
 
+def stage_settings(agent: str, stage: int | None) -> tuple[int | None, dict]:
+    """The stage a two-stage agent (one declaring ``stage_two_freeze``) is timed in (default 2) and its training
+    settings: stage 1 remembers 1 step and trains everything, stage 2 remembers 150 with the declared parts
+    frozen. (None, {}) for other agents; a stage for them is refused in one line."""
+    agent_class = get_plugin(agent).load()
+    if not hasattr(agent_class, "stage_two_freeze"):
+        if stage is not None:
+            raise SavibenchError(f"agent {agent!r} trains in one stage; leave --stage out.")
+        return None, {}
+    stage = 2 if stage is None else stage
+    if stage not in STAGE_MEMORY:
+        raise SavibenchError(f"--stage {stage} is not a stage; give 1 or 2.")
+    freeze = tuple(agent_class.stage_two_freeze) if stage == 2 else ()
+    return stage, {"memory_size": STAGE_MEMORY[stage], "freeze": freeze}
+
+
 def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int | None = None, episodes: int = 4,
-                    updates: int = 3, warmup: int = 2, threads: int = 2, task: str = "unheard") -> dict:
-    """Time ``updates`` training updates after ``warmup`` ones; see the module docstring for the figures."""
+                    updates: int = 3, warmup: int = 2, threads: int = 2, task: str = "unheard",
+                    stage: int | None = None) -> dict:
+    """Time ``updates`` training updates after ``warmup`` ones (in ``stage`` of a two-stage agent); see the module
+    docstring for the figures."""
     torch.set_num_threads(threads)
+    stage, settings = stage_settings(agent, stage)
     with tempfile.TemporaryDirectory(prefix="savibench-train-bench-") as run_dir:
         config = TrainConfig(agent=agent, task=task, preset=preset, num_envs=num_envs, episodes=episodes,
-                             val_every=0, steps=10**12)
+                             val_every=0, steps=10**12, **settings)
         trainer = Trainer(config, run_dir)
         trainer.start_envs()
         for _ in range(warmup):
@@ -70,7 +93,7 @@ def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int | No
               for name in ("env", "act", "update", "env_busy")}
     peak = matmul_peak_gflops(threads)
     achieved = flops_per_step * steps_per_second / 1e9
-    return {"agent": agent, "preset": preset, "num_envs": trainer.config.num_envs, "episodes": episodes,
+    return {"agent": agent, "stage": stage, "preset": preset, "num_envs": trainer.config.num_envs, "episodes": episodes,
             "threads": threads,
             "rollout_steps": trainer.config.ppo.rollout_steps, "steps_per_second": steps_per_second,
             "shares": shares, "peak_memory_mb": _peak_memory_mb(resource.RUSAGE_SELF),

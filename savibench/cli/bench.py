@@ -101,14 +101,17 @@ def train(agent: str = typer.Option("chen", "--agent", help="Learning agent plug
           envs: int | None = typer.Option(None, "--envs", help="Envs in the rollout (default: the preset's)."),
           episodes: int = typer.Option(4, "--episodes", help="Train episodes (one train scene each, up to 59)."),
           updates: int = typer.Option(3, "--updates", help="Timed PPO updates (after 2 warm-up updates)."),
-          threads: int = typer.Option(2, "--threads", help="Torch threads (cores).")) -> None:
+          threads: int = typer.Option(2, "--threads", help="Torch threads (cores)."),
+          stage: int | None = typer.Option(None, "--stage", help="A two-stage agent's stage (savi, smt: 1 memory 1, "
+                                           "encoders train; 2 memory 150, encoders frozen; default 2).")) -> None:
     """End-to-end training steps/s (env + rollout + update), time shares, peak memory, FLOPs per step vs peak."""
     from savibench.bench.train_bench import run_train_bench
 
     with console.status(f"timing {agent} training updates, {preset} preset (builds train scenes on first use)"):
         r = run_train_bench(agent=agent, preset=preset, num_envs=envs, episodes=episodes, updates=updates,
-                            threads=threads)
-    table = Table("figure", "value", title=f"{agent} training, {preset} preset, {r['num_envs']} envs x "
+                            threads=threads, stage=stage)
+    staged = f" stage {r['stage']}," if r.get("stage") else ""
+    table = Table("figure", "value", title=f"{agent} training,{staged} {preset} preset, {r['num_envs']} envs x "
                   f"{r['rollout_steps']} steps per update, {episodes} train episodes, {threads} threads")
     table.add_row("end-to-end steps/s", f"{r['steps_per_second']:,.0f}")
     for name, label in (("env", "waiting for the env worker"), ("act", "policy in rollout"), ("update", "PPO update")):

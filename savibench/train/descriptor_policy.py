@@ -157,12 +157,13 @@ class GoalDescriptor(nn.Module):
         self.category_input = category_input
         self.oracle = ablation == "oracle-descriptor"
         self.weight = 1.0 if ablation == "no-aggregation" else WEIGHT
-        self.category = None
-        if not (category_input or self.oracle):
-            if category_checkpoint is None:
-                raise SavibenchError("SAVi needs a pretrained category predictor; train one with `savibench data "
-                                     "train --module category` and pass its best.pt.")
-            self.category = load_descriptor_module(category_checkpoint, preset, ("category",), "category predictor")
+        # Loaded even where C_t comes from elsewhere (distractor, oracle), so every variant draws the same fresh
+        # weights for the rest of the policy from the same seed.
+        if category_checkpoint is None:
+            raise SavibenchError("SAVi needs a pretrained category predictor; train one with `savibench data train "
+                                 "--module category` and pass its best.pt.")
+        self.category = load_descriptor_module(category_checkpoint, preset, ("category",), "category predictor")
+        self.predicts_category = not (category_input or self.oracle)
         if ablation == "off-policy":
             if location_checkpoint is None:
                 raise SavibenchError("the off-policy ablation needs Gan et al.'s offline location predictor; train one "
@@ -201,7 +202,7 @@ class GoalDescriptor(nn.Module):
         if len(heard):
             offsets[heard] = self.location.from_levels(flat_levels[heard],
                                                        None if category is None else category[heard])
-            if self.category is not None:
+            if self.predicts_category:
                 logits[heard] = self.category.from_levels(flat_levels[heard])
         prepared.update({PREDICTED_OFFSET: offsets.view(*lead, 2), PREDICTED_LOGITS: logits.view(*lead, -1)})
         if category is not None:

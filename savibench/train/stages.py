@@ -54,6 +54,7 @@ def init_policy(policy: nn.Module, checkpoint: str, agent: str, preset: str,
     if payload.get("preset") != preset:
         raise SavibenchError(f"--init-from {str(checkpoint)!r} was trained with preset {payload.get('preset')!r}, "
                              f"not {preset!r}; pass a checkpoint of the same preset.")
+    _check_memory_grows(policy, payload, checkpoint, reinit)
     skipped = _part_prefixes(policy, check_parts(policy, reinit, "--reinit"))
     own = policy.state_dict()
     loaded = {}
@@ -71,6 +72,19 @@ def init_policy(policy: nn.Module, checkpoint: str, agent: str, preset: str,
                              "re-initialise those parts with --reinit or pass a checkpoint of this network.")
     policy.load_state_dict(loaded, strict=False)
     return payload
+
+
+def _check_memory_grows(policy: nn.Module, payload: dict, checkpoint: str, reinit: tuple[str, ...]) -> None:
+    """A later stage of a memory policy (one that re-initialises parts) starts from a shorter memory's checkpoint:
+    stage 2 (150 steps) from stage 1 (1 step), never from a stage-2 checkpoint."""
+    memory_size = getattr(policy, "memory_size", None)
+    if not reinit or memory_size is None:
+        return
+    saved = (payload.get("config") or {}).get("memory_size") or STAGE_MEMORY[2]  # None: the agents' default
+    if saved >= memory_size:
+        raise SavibenchError(f"--init-from {str(checkpoint)!r} remembers {saved} steps and this stage {memory_size}; "
+                             f"a later stage starts from an earlier one's checkpoint (stage 1: --memory-size "
+                             f"{STAGE_MEMORY[1]}).")
 
 
 def freeze_parts(policy: nn.Module, freeze: tuple[str, ...]) -> int:
