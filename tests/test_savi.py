@@ -325,8 +325,8 @@ def test_one_train_command_runs_both_stages_end_to_end_and_the_final_budget_coun
 
 def test_stage_two_from_another_agent_preset_or_memory_size_is_refused_in_one_line(tmp_path):
     stage_one = Trainer(small_config("savi", updates=1, memory_size=1), tmp_path / "one")
-    stage_one.run()
     checkpoint = tmp_path / "one" / "checkpoint.pt"
+    save_checkpoint(checkpoint, stage_one.checkpoint())  # an untrained stage 1 is enough here
     stage_two = {"freeze": SaviAgent.stage_two_freeze, "reinit": SaviAgent.stage_two_reinit}
     with pytest.raises(SavibenchError, match="trained for agent .savi., not .smt.") as error:
         Trainer(small_config("smt", init_from=str(checkpoint), **stage_two), tmp_path / "smt")
@@ -339,3 +339,21 @@ def test_stage_two_from_another_agent_preset_or_memory_size_is_refused_in_one_li
     with pytest.raises(SavibenchError, match="remembers 150 steps") as error:
         Trainer(small_config("savi", init_from=str(tmp_path / "two.pt"), **stage_two), tmp_path / "again")
     assert "\n" not in str(error.value)
+
+
+def test_on_the_distractor_task_the_target_category_replaces_c_and_joins_the_memory_elements():
+    keys = (*SaviAgent.observation_keys, "category")
+    assert SaviAgent.observation_keys_for(keys) == keys and SMTAgent.observation_keys_for(keys) == keys
+    torch.manual_seed(0)
+    policy = SaviAgent.build_policy("cpu", keys, memory_size=4).eval()
+    raw = observations(6, 2)
+    raw["category"] = torch.nn.functional.one_hot(raw["category"], NUM_CATEGORIES).float()
+    inputs = policy.prepare(raw)
+    output = policy(inputs, policy.initial_state(2), episode_masks(6, 2))
+    torch.testing.assert_close(output.aux["goal_descriptor"][..., :NUM_CATEGORIES], raw["category"])
+    assert policy.descriptor.location.category_input
+    plain = SaviAgent.build_policy("cpu", memory_size=4)
+    assert policy.encoder.output_size == plain.encoder.output_size + NUM_CATEGORIES
+    assert output.state["memory"].shape[-1] == plain.initial_state(1)["memory"].shape[-1] + NUM_CATEGORIES
+    smt = SMTAgent.build_policy("cpu", keys, memory_size=4)
+    assert smt.encoder.output_size == SMTAgent.build_policy("cpu", memory_size=4).encoder.output_size + NUM_CATEGORIES
