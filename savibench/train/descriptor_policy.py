@@ -40,8 +40,9 @@ DESCRIPTOR_SIZE = NUM_CATEGORIES + 2  # D_t = [C_t (21) | L_t (2)]
 PREDICTED_OFFSET, PREDICTED_LOGITS, SOUNDING = "predicted_goal_offset", "predicted_goal_logits", "sounding"
 INJECTED_CATEGORY = "injected_category"
 LOCATION_LABEL = "goal_vector"  # privileged [forward, rightward, distance] of the goal; its first two are L's target
-# The logit of the category injected by the random-category ablation (against zeros): about what the pretrained
-# category predictor gives its top class on a clear sound, so the injected prior is as confident as a heard one.
+# The logit of the category injected by the random-category ablation (against zeros): about the top logit of the
+# shipped category predictor on a val sound (median 9.4 over 500 val pairs when chosen), so the injected prior
+# weighs about as much as one heard prediction.
 RANDOM_CATEGORY_LOGIT = 10.0
 
 ABLATIONS = {
