@@ -19,6 +19,7 @@ from test_train import small_config
 
 from savibench.errors import SavibenchError
 from savibench.goal_estimate import GoalEstimate
+from savibench.leaderboard import entry_label
 from savibench.train.checkpoint import load_checkpoint, save_checkpoint
 from savibench.train.descriptor_policy import (
     ABLATIONS,
@@ -276,6 +277,9 @@ def test_an_unknown_ablation_lists_the_valid_ones_in_one_line(tmp_path):
     assert "\n" not in message and all(name in message for name in ABLATIONS) and "'c-only'" in message
     with pytest.raises(SavibenchError, match="has no ablations"):
         Trainer(small_config("chen", ablation="c-only"), tmp_path / "chen")
+    # An ablation is its own leaderboard entry, beside the full model's.
+    assert entry_label({"agent": "savi", "variant": "c-only", "perfect_stopping": False}) == "savi/c-only"
+    assert entry_label({"agent": "savi", "perfect_stopping": False}) == "savi"
 
 
 # --- bad input ----------------------------------------------------------------------------------------------------
