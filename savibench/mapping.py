@@ -23,7 +23,8 @@ are scipy's Dijkstra over the states, a move costing 1 (metres, as SPL counts th
 the box around everything mapped, visited and aimed at, plus a margin: beyond it everything is unexplored
 and free, so no shortest path needs to leave it.
 
-*The acoustic map* (:class:`AcousticMap`): AV-WaN's 1 m grid of the intensity heard at each node stood on.
+*The acoustic map* (:class:`AcousticMap`): AV-WaN's 1 m grid of the intensity heard at each node stood on,
+the intensity read from the spectrogram observation by :func:`received_intensity`.
 
 :class:`Navigator` puts the map and the planner together for one episode: map the view, notice a collision (a
 FORWARD that left the pose unchanged), replan, and return the first action towards a goal point.
@@ -40,6 +41,7 @@ from scipy.sparse.csgraph import dijkstra
 from savibench.errors import SavibenchError
 from savibench.goal_estimate import heading_rotation
 from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
+from savibench.sim.audio import N_FFT, POOL, WIN_LENGTH
 from savibench.sim.navgrid import AGENT_RADIUS
 from savibench.sim.render import HFOV_DEGREES, MAX_DEPTH
 from savibench.sim.types import EAR_HEIGHT
@@ -51,6 +53,8 @@ UNEXPLORED, FREE, OBSTACLE = 0, 1, 2  # cell states of OccupancyMap.states and t
 TURN_COST = 0.01  # a turn's cost against a 1 m move: it only breaks ties between paths of equal length
 LATTICE_STEPS = np.array([[1, 0], [0, -1], [-1, 0], [0, 1]])  # node offset of FORWARD, per quarter turn left
 BOX_MARGIN = 2  # nodes of free lattice kept around the planning box
+ONSET_LEVEL = 0.01  # a time block whose energy reaches this share of the loudest block's is the onset
+HANN_POWER = 0.375  # mean of the squared Hann window: the share of a frame's power it keeps
 
 
 def depth_points(depth: np.ndarray) -> np.ndarray:
@@ -143,6 +147,31 @@ def egocentric_cells(pose: np.ndarray, size: int, cell_size: float, centre: int,
     return cells, ((cells >= 0) & (cells < grid_size)).all(axis=1)
 
 
+def received_intensity(spectrogram: np.ndarray) -> float:
+    """The intensity AV-WaN's acoustic map records, read from one (65, 26, 2) spectrogram observation; 0 when
+    it is all zeros (silent).
+
+    AV-WaN takes the mean square of the 150 waveform samples after the onset (the first sample above 10 % of
+    the peak). The env gives only the spectrogram (log1p of 4x4 block means of STFT magnitudes), so this is its
+    spectral counterpart: each block mean, expm1-ed, stands for the magnitudes of its 4 bins x 4 frames;
+    Parseval turns a time block's squared magnitudes into the mean square of the samples those frames saw
+    (over the Hann window's power), times 4/pi because the square of a block's mean magnitude underestimates
+    the mean of its squares by that factor for noise-like sound; the onset is the first time block (40 ms) whose
+    energy reaches 1 % of the loudest block's (10 % in amplitude, AV-WaN's threshold), and the intensity is that
+    block's mean square, averaged over the ears. White noise of mean square s reads 0.8-1.0 s (the first block's
+    first frame is half padding)."""
+    magnitude = np.expm1(np.asarray(spectrogram, dtype=np.float64))
+    if magnitude.shape != (65, 26, 2):
+        raise SavibenchError(f"a spectrogram observation is (65, 26, 2), got shape {magnitude.shape}.")
+    if not magnitude.any():
+        return 0.0
+    block_energy = POOL * (magnitude**2).sum(axis=0)  # (26 time blocks, 2 ears): one frame's |X|^2, one-sided
+    mean_square = 2 * block_energy / (N_FFT * WIN_LENGTH * HANN_POWER) * (4 / np.pi)
+    loudness = mean_square.mean(axis=1)
+    onset = int(np.argmax(loudness >= ONSET_LEVEL * loudness.max()))
+    return float(loudness[onset])
+
+
 class AcousticMap:
     """AV-WaN's acoustic map of one episode: the intensity heard at each lattice node the agent stood on
     (1 m cells in the start frame). A cell still at 0 takes the intensity as it is, a written one the mean of
@@ -201,15 +230,9 @@ class LatticePlanner:
     def plan(self, pose: np.ndarray, goal_point: np.ndarray) -> Plan:
         """The first action of a shortest path from ``pose`` to the reachable node nearest ``goal_point``
         (start frame, metres); of equally near nodes, the cheapest to reach."""
-        f, r, heading = lattice_pose(pose)
-        if max(abs(f), abs(r)) > self.reach:
-            raise SavibenchError(f"pose ({f}, {r}) is beyond the map's {self.reach} m; make the map larger.")
-        self._visit(f, r)
-        box = self._box(np.asarray(goal_point, dtype=np.float64))
-        free = self._free_moves(box)  # (F, R, 4)
-        shape = free.shape
-        cost, predecessors = dijkstra(self._graph(free), indices=self._state(box, f, r, heading),
-                                      return_predecessors=True)
+        goal_point = np.asarray(goal_point, dtype=np.float64)
+        box, cost, predecessors = self._search(pose, goal_point[None])
+        shape = (box[1] - box[0] + 1, box[3] - box[2] + 1, 4)
         node_cost = cost.reshape(shape).min(axis=2)
         nf, nr = np.meshgrid(np.arange(box[0], box[1] + 1), np.arange(box[2], box[3] + 1), indexing="ij")
         miss = np.where(np.isfinite(node_cost), np.hypot(nf - goal_point[0], nr - goal_point[1]), np.inf)
@@ -221,17 +244,43 @@ class LatticePlanner:
         moves = sum(a[:2] != b[:2] for a, b in zip(path, path[1:], strict=False))
         return Plan(action, (int(box[0] + gf), int(box[2] + gr)), path, float(moves))
 
+    def reachable(self, pose: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+        """(K,) bool: whether a path on the map leads from ``pose`` to each of the lattice ``nodes`` (K, 2)
+        (start frame); nodes beyond the map's reach are not reachable."""
+        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1, 2)
+        inside = (np.abs(nodes) <= self.reach).all(axis=1)
+        box, cost, _ = self._search(pose, nodes[inside].astype(np.float64), with_paths=False)
+        node_cost = cost.reshape(box[1] - box[0] + 1, box[3] - box[2] + 1, 4).min(axis=2)
+        found = np.zeros(len(nodes), dtype=bool)
+        found[inside] = np.isfinite(node_cost[nodes[inside, 0] - box[0], nodes[inside, 1] - box[2]])
+        return found
+
+    def _search(self, pose: np.ndarray, goal_points: np.ndarray, with_paths: bool = True
+                ) -> tuple[tuple[int, int, int, int], np.ndarray, np.ndarray | None]:
+        """Dijkstra from ``pose`` over the box that holds ``goal_points`` (K, 2): the box, the cost of every
+        (node, heading) state in it (flat, inf where unreachable) and the predecessors (if ``with_paths``)."""
+        f, r, heading = lattice_pose(pose)
+        if max(abs(f), abs(r)) > self.reach:
+            raise SavibenchError(f"pose ({f}, {r}) is beyond the map's {self.reach} m; make the map larger.")
+        self._visit(f, r)
+        box = self._box(goal_points)
+        found = dijkstra(self._graph(self._free_moves(box)), indices=self._state(box, f, r, heading),
+                         return_predecessors=with_paths)
+        return (box, *found) if with_paths else (box, found, None)
+
     def _visit(self, f: int, r: int) -> None:
         v = self.visited or (f, f, r, r)
         self.visited = (min(v[0], f), max(v[1], f), min(v[2], r), max(v[3], r))
 
-    def _box(self, goal_point: np.ndarray) -> tuple[int, int, int, int]:
+    def _box(self, goal_points: np.ndarray) -> tuple[int, int, int, int]:
         """Node bounds (f min, f max, r min, r max) holding the map's explored cells, the visited nodes and
-        the goal point, widened by BOX_MARGIN and clipped to the map."""
+        the goal points (K, 2), widened by BOX_MARGIN and clipped to the map."""
         lo = [self.visited[0], self.visited[2]]
         hi = [self.visited[1], self.visited[3]]
-        gf, gr = np.clip(np.rint(goal_point), -self.reach, self.reach).astype(int)
-        lo, hi = [min(lo[0], gf), min(lo[1], gr)], [max(hi[0], gf), max(hi[1], gr)]
+        goals = np.clip(np.rint(goal_points), -self.reach, self.reach).astype(int).reshape(-1, 2)
+        if len(goals):
+            lo = [min(lo[0], int(goals[:, 0].min())), min(lo[1], int(goals[:, 1].min()))]
+            hi = [max(hi[0], int(goals[:, 0].max())), max(hi[1], int(goals[:, 1].max()))]
         if self.map.bounds is not None:
             per, c = self.map.cells_per_metre, self.map.centre
             a0, a1, b0, b1 = self.map.bounds
@@ -308,7 +357,9 @@ def _action(here: tuple[int, int, int], there: tuple[int, int, int]) -> int:
 class Navigator:
     """Map, collision memory and planner of one episode: ``step(depth, pose, goal_point)`` maps the view,
     remembers a FORWARD that did not move, replans, and returns the :class:`Plan` whose first action it
-    expects the agent to take (an agent that overrides it may only STOP, which ends the episode)."""
+    expects the agent to take (an agent that overrides it may only STOP, which ends the episode). ``observe``
+    and ``plan`` are its two halves, for an agent that plans only on some steps (AV-WaN's waypoints); a plan
+    whose action is not taken must be followed by another ``plan`` before the next ``observe``."""
 
     def __init__(self, half_extent: float = MAP_HALF_EXTENT, cell_size: float = CELL_SIZE):
         self.map = OccupancyMap(half_extent, cell_size)
@@ -316,13 +367,22 @@ class Navigator:
         self.collisions = 0
         self._last: tuple[tuple[int, int, int], int] | None = None  # (lattice state, planned action) last step
 
-    def step(self, depth: np.ndarray, pose: np.ndarray, goal_point: np.ndarray) -> Plan:
-        """This step's plan towards ``goal_point`` (start frame, metres) from ``pose`` after viewing ``depth``."""
+    def observe(self, depth: np.ndarray, pose: np.ndarray) -> None:
+        """Map the view ``depth`` seen from ``pose``, after noticing whether the last planned FORWARD moved."""
         here = lattice_pose(pose)
         if self._last is not None and self._last[1] == MOVE_FORWARD and self._last[0][:2] == here[:2]:
             self.planner.record_collision(here[:2], self._last[0][2])
             self.collisions += 1
+        self._last = None
         self.map.add_view(depth, pose)
+
+    def plan(self, pose: np.ndarray, goal_point: np.ndarray) -> Plan:
+        """The plan towards ``goal_point`` (start frame, metres) from ``pose``; its action is taken to be taken."""
         plan = self.planner.plan(pose, goal_point)
-        self._last = (here, plan.action)
+        self._last = (lattice_pose(pose), plan.action)
         return plan
+
+    def step(self, depth: np.ndarray, pose: np.ndarray, goal_point: np.ndarray) -> Plan:
+        """This step's plan towards ``goal_point`` (start frame, metres) from ``pose`` after viewing ``depth``."""
+        self.observe(depth, pose)
+        return self.plan(pose, goal_point)
