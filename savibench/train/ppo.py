@@ -34,6 +34,7 @@ class PPOConfig:
     value_coef: float = 0.5  # weight of the value loss
     entropy_coef: float = 0.05  # weight of the entropy bonus
     max_grad_norm: float = 0.2  # gradient-norm clip
+    linear_lr_decay: bool = False  # the learning rate falls linearly to 0 over the run's env steps (AV-WaN's)
 
 
 def ppo_losses(policy: nn.Module, batch: Minibatch, config: PPOConfig) -> dict[str, torch.Tensor]:
@@ -75,6 +76,14 @@ class PPO:
         self.sync_gradients = sync_gradients
         self.optimizer = torch.optim.Adam(policy.parameter_groups(config.lr), lr=config.lr, eps=config.adam_eps)
         self.objectives = policy.rollout_objectives()
+        self.initial_lrs = [group["lr"] for group in self.optimizer.param_groups]
+
+    def anneal(self, progress: float) -> None:
+        """With ``linear_lr_decay``, set each parameter group's learning rate to its initial one times
+        (1 - ``progress``), ``progress`` being the share of the run's env steps done; otherwise nothing."""
+        if self.config.linear_lr_decay:
+            for group, initial in zip(self.optimizer.param_groups, self.initial_lrs, strict=True):
+                group["lr"] = initial * max(0.0, 1.0 - progress)
 
     def _step(self, loss: torch.Tensor, optimizer: torch.optim.Optimizer, max_grad_norm: float | None) -> None:
         parameters = [p for group in optimizer.param_groups for p in group["params"] if p.requires_grad]

@@ -98,11 +98,11 @@ class TrainConfig:
     reinit: tuple[str, ...] = ()  # policy parts left freshly initialised when starting --init-from
     memory_size: int | None = None  # a memory policy's s_M (None: the agent's default; SAVi's stage 1 uses 1)
 
-    def resolved(self) -> TrainConfig:
-        """This configuration with the preset's defaults filled in, checked."""
+    def resolved(self, preset: TrainPreset | None = None) -> TrainConfig:
+        """This configuration with the defaults of ``preset`` (default: the training preset's) filled in, checked."""
         if self.preset not in TRAIN_PRESETS:
             raise unknown("training preset", self.preset, TRAIN_PRESETS)
-        preset = TRAIN_PRESETS[self.preset]
+        preset = preset or TRAIN_PRESETS[self.preset]
         config = dataclasses.replace(
             self, steps=self.steps if self.steps is not None else preset.steps,
             num_envs=self.num_envs or preset.num_envs,
@@ -128,6 +128,15 @@ class TrainConfig:
         """The inverse of :meth:`to_dict`."""
         return cls(**{**data, "ppo": PPOConfig(**data["ppo"]) if data.get("ppo") else None,
                       **{key: tuple(data.get(key) or ()) for key in ("freeze", "reinit")}})
+
+
+def agent_train_preset(agent_class: type, preset: str) -> TrainPreset:
+    """Training preset ``preset`` as ``agent_class`` trains with it: an agent with a ``train_preset(preset,
+    defaults)`` classmethod returns its own budget, envs or PPO settings (AV-WaN's PPO differs from SAVi's)."""
+    if preset not in TRAIN_PRESETS:
+        raise unknown("training preset", preset, TRAIN_PRESETS)
+    adjust = getattr(agent_class, "train_preset", None)
+    return TRAIN_PRESETS[preset] if adjust is None else adjust(preset, TRAIN_PRESETS[preset])
 
 
 def trainable_agent(name: str, task: Task) -> tuple[type, tuple[str, ...]]:
@@ -180,7 +189,7 @@ class Trainer:
         if saved_config is not None:
             steps = config.steps if config.steps is not None else saved_config["steps"]
             config = dataclasses.replace(TrainConfig.from_dict(saved_config), steps=steps)
-        self.config = config.resolved()
+        self.config = config.resolved(agent_train_preset(self.agent_class, config.preset))
         self.policy, self.stages = self._build_policy(saved)
         self.workers.broadcast_parameters(self.policy)
         sync = self.workers.average_gradients if self.workers.distributed else None
@@ -311,6 +320,7 @@ class Trainer:
         self.policy.can_stop = self._policy_can_stop and not warming
         started = time.perf_counter()
         timing = {"env_seconds": 0.0, "act_seconds": 0.0, "env_busy_seconds": 0.0}
+        self.ppo.anneal(self.steps / self.config.steps)
         ended = self.collect_rollout(timing)
         collected, decisions = self.collector.collected, self.storage.steps * self.storage.num_envs
         update_start = time.perf_counter()
