@@ -157,9 +157,10 @@ def received_intensity(spectrogram: np.ndarray) -> float:
     Parseval turns a time block's squared magnitudes into the mean square of the samples those frames saw
     (over the Hann window's power), times 4/pi because the square of a block's mean magnitude underestimates
     the mean of its squares by that factor for noise-like sound; the onset is the first time block (40 ms) whose
-    energy reaches 1 % of the loudest block's (10 % in amplitude, AV-WaN's threshold), and the intensity is that
-    block's mean square, averaged over the ears. White noise of mean square s reads 0.8-1.0 s (the first block's
-    first frame is half padding)."""
+    energy reaches 1 % of the loudest block's (10 % in amplitude, AV-WaN's threshold), and the intensity is the
+    mean square, averaged over the ears, of that block or the next, whichever is louder (an onset inside a block
+    leaves part of it silent, as does the padding before the first frame). White noise of mean square s reads
+    0.95-1.1 s."""
     magnitude = np.expm1(np.asarray(spectrogram, dtype=np.float64))
     if magnitude.shape != (65, 26, 2):
         raise SavibenchError(f"a spectrogram observation is (65, 26, 2), got shape {magnitude.shape}.")
@@ -169,7 +170,7 @@ def received_intensity(spectrogram: np.ndarray) -> float:
     mean_square = 2 * block_energy / (N_FFT * WIN_LENGTH * HANN_POWER) * (4 / np.pi)
     loudness = mean_square.mean(axis=1)
     onset = int(np.argmax(loudness >= ONSET_LEVEL * loudness.max()))
-    return float(loudness[onset])
+    return float(loudness[onset : onset + 2].max())
 
 
 class AcousticMap:

@@ -23,8 +23,10 @@ from savibench.mapping import (
     Navigator,
     OccupancyMap,
     depth_points,
+    received_intensity,
 )
 from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
+from savibench.sim.audio import spectrogram
 from savibench.sim.render import MAX_DEPTH, render_views
 
 QUARTER = np.pi / 2
@@ -144,6 +146,18 @@ def test_the_goal_snaps_to_the_nearest_reachable_node_and_the_agent_stops_on_it(
     assert planner.plan(np.array([1.0, 0.0, 0.0, 1.0]), np.array([1.9, 0.0])).action == STOP
 
 
+def test_reachable_nodes_are_those_a_path_leads_to_around_walls_and_through_unexplored_space():
+    occupancy = OccupancyMap(half_extent=10.0)
+    obstacles(occupancy, (1.45, 1.55), (-2.0, 2.0))  # a wall across the way: its far side is reached around it
+    obstacles(occupancy, (-0.6, 0.6), (2.45, 2.55))  # a box of walls around node (0, 3), open to nothing
+    obstacles(occupancy, (-0.6, 0.6), (3.45, 3.55))
+    obstacles(occupancy, (-0.55, -0.45), (2.5, 3.5))
+    obstacles(occupancy, (0.45, 0.55), (2.5, 3.5))
+    nodes = np.array([[3, 0], [0, 3], [0, -3], [-4, 0], [7, 7], [99, 0]])
+    reachable = LatticePlanner(occupancy).reachable(np.array([0.0, 0.0, 0.0, 0.0]), nodes)
+    assert reachable.tolist() == [True, False, True, True, True, False]  # 99 m is beyond the 10 m map
+
+
 def test_a_collision_removes_the_move_and_the_navigator_replans():
     navigator = Navigator()
     start, goal = np.array([0.0, 0.0, 0.0, 0.0]), np.array([3.0, 0.0])
@@ -167,6 +181,18 @@ def test_planning_is_deterministic(room_views):
     assert run() == run()
 
 
+def test_the_received_intensity_is_the_mean_square_at_the_onset_and_zero_in_silence():
+    rng = np.random.default_rng(0)
+    assert received_intensity(np.zeros((65, 26, 2), dtype=np.float32)) == 0.0
+    for mean_square in (1e-6, 1e-2):
+        heard = received_intensity(spectrogram(rng.normal(0.0, mean_square**0.5, (2, 16000))))
+        assert 0.85 * mean_square < heard < 1.2 * mean_square
+    late = np.zeros((2, 16000))
+    late[:, 8000:] = rng.normal(0.0, 0.1, (2, 8000))  # silence, then a sound from 0.5 s on
+    late[:, 12000:] *= 3.0  # nine times the power later: the onset's level is read, not the loudest
+    assert 0.7e-2 < received_intensity(spectrogram(late)) < 1.1e-2
+
+
 def test_bad_input_is_a_one_line_error():
     with pytest.raises(SavibenchError, match="cell size must divide 1 m"):
         OccupancyMap(cell_size=0.3)
@@ -176,3 +202,5 @@ def test_bad_input_is_a_one_line_error():
         OccupancyMap(half_extent=2.0).egocentric_crop(np.zeros(4), 0)
     with pytest.raises(SavibenchError, match="beyond the map"):
         LatticePlanner(OccupancyMap(half_extent=5.0)).plan(np.array([9.0, 0.0, 0.0, 0.0]), np.zeros(2))
+    with pytest.raises(SavibenchError, match=r"is \(65, 26, 2\)"):
+        received_intensity(np.ones((65, 26)))
