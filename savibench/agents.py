@@ -51,6 +51,11 @@ An agent with ``trains = True`` also provides what ``savibench train`` needs (su
         def option_controller(cls, num_envs: int, preset: str) -> OptionController: ...
         option_feature_keys = ()               # policy inputs the controller adds at each decision
 
+    and, optionally, training defaults of its own (AV-WaN's PPO settings; savibench.train.trainer.TrainPreset)::
+
+        @classmethod
+        def train_preset(cls, preset: str, defaults: TrainPreset) -> TrainPreset: ...
+
     and ``__init__(checkpoint)`` loads the checkpoints that training writes
     (:mod:`savibench.train.checkpoint`, read with ``torch.load(weights_only=True)``).
 

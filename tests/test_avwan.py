@@ -23,6 +23,7 @@ from savibench.evaluate import run_episodes
 from savibench.mapping import LATTICE_STEPS, OBSTACLE, lattice_pose, received_intensity
 from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
 from savibench.sim.audio import spectrogram
+from savibench.tasks import load_task
 from savibench.train.checkpoint import load_checkpoint, save_checkpoint
 from savibench.train.options import OptionVectorEnv
 from savibench.train.rollout import RolloutStorage
@@ -273,3 +274,19 @@ def test_a_checkpoint_of_other_maps_is_refused_in_one_line(trained, tmp_path):
     save_checkpoint(tmp_path / "paper.pt", payload)
     with pytest.raises(SavibenchError, match="preset 'paper'"):
         AvwanAgent(str(tmp_path / "paper.pt"))
+
+
+def test_on_the_distractor_task_the_target_category_joins_the_state_features():
+    keys = AvwanAgent.observation_keys_for(load_task("distractor").observations)
+    assert "category" in keys and "category" not in AvwanAgent.observation_keys_for(load_task("unheard").observations)
+    torch.manual_seed(0)
+    policy = AvwanAgent.build_policy("cpu", keys)
+    assert policy.encoder.output_size == 3 * 128 + 21
+    walker = WaypointWalker(CPU_MAPS)
+    inputs = {key: torch.as_tensor(value)[None] for key, value in walker.features(np.zeros(4)).items()}
+    inputs.update(spectrogram=torch.as_tensor(noise(1e-4))[None], category=torch.zeros(1, 21))
+    values = []
+    for category in (3, 10):
+        inputs["category"] = torch.nn.functional.one_hot(torch.tensor([category]), 21)
+        values.append(policy.step(policy.prepare(inputs), policy.initial_state(1), torch.ones(1)).values)
+    assert not torch.equal(values[0], values[1])

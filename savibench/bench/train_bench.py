@@ -7,6 +7,11 @@ rollout and in the PPO update, and how busy the env worker is (it overlaps with 
 memory; the FLOPs the policy spends per env step (rollout forward plus the update's forward and
 backward passes, counted with ``torch.utils.flop_counter.FlopCounterMode``), and what that amounts
 to in GFLOP/s against a measured matmul peak on the same threads.
+
+For an agent that acts through multi-step options (AV-WaN's waypoints) it also reports policy decisions per
+second beside env steps per second, and, when its agent counts one, the *temporal gap*: the share of sounding
+env steps on which the policy was not asked, over ``gap_episodes`` val episodes played with the benchmarked
+policy (early in training: a near-random policy's waypoints).
 """
 
 from __future__ import annotations
@@ -20,6 +25,8 @@ import time
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from savibench.envs.runtime import TaskRuntime
+from savibench.evaluate import run_episodes
 from savibench.train.trainer import TrainConfig, Trainer
 
 MATMUL_SIZE = 2048
@@ -41,7 +48,8 @@ def matmul_peak_gflops(threads: int, repeats: int = 8) -> float:
 
 
 def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int | None = None, episodes: int = 4,
-                    updates: int = 3, warmup: int = 2, threads: int = 2, task: str = "unheard") -> dict:
+                    updates: int = 3, warmup: int = 2, threads: int = 2, task: str = "unheard",
+                    gap_episodes: int = 2) -> dict:
     """Time ``updates`` training updates after ``warmup`` ones; see the module docstring for the figures."""
     torch.set_num_threads(threads)
     with tempfile.TemporaryDirectory(prefix="savibench-train-bench-") as run_dir:
@@ -57,14 +65,19 @@ def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int | No
             records.append(trainer.train_update())
             elapsed += time.perf_counter() - start
         steps = trainer.steps - steps_before
+        decisions = sum(r["decisions"] for r in records) if "decisions" in records[0] else None
+        counted_from = trainer.steps
         with FlopCounterMode(display=False) as counter:
             trainer.train_update()
-        flops_per_step = counter.get_total_flops() / (trainer.storage.num_envs * trainer.storage.num_steps)
+        flops_per_step = counter.get_total_flops() / (trainer.steps - counted_from)
         profile = cProfile.Profile()
         profile.enable()
         trainer.train_update()
         profile.disable()
         trainer.env.close()
+        memory = {"peak_memory_mb": _peak_memory_mb(resource.RUSAGE_SELF),
+                  "worker_peak_memory_mb": _peak_memory_mb(resource.RUSAGE_CHILDREN)}
+        gap = _temporal_gap(trainer, gap_episodes) if decisions is not None else None
     steps_per_second = steps / elapsed
     shares = {name: sum(r[f"{name}_seconds"] for r in records) / elapsed
               for name in ("env", "act", "update", "env_busy")}
@@ -73,11 +86,23 @@ def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int | No
     return {"agent": agent, "preset": preset, "num_envs": trainer.config.num_envs, "episodes": episodes,
             "threads": threads,
             "rollout_steps": trainer.config.ppo.rollout_steps, "steps_per_second": steps_per_second,
-            "shares": shares, "peak_memory_mb": _peak_memory_mb(resource.RUSAGE_SELF),
-            "worker_peak_memory_mb": _peak_memory_mb(resource.RUSAGE_CHILDREN),
+            "decisions_per_second": None if decisions is None else decisions / elapsed, "temporal_gap": gap,
+            "gap_episodes": gap_episodes,
+            "shares": shares, **memory,
             "flops_per_step": flops_per_step, "achieved_gflops": achieved, "matmul_peak_gflops": peak,
             "policy_gflops": achieved / max(shares["act"] + shares["update"], 1e-9),
             "parameters": sum(p.numel() for p in trainer.policy.parameters()), "top": _top(profile)}
+
+
+def _temporal_gap(trainer: Trainer, episodes: int) -> float | None:
+    """The share of sounding env steps on which the trained policy was not asked, over ``episodes`` val episodes
+    (None if the agent does not count it or nothing sounded)."""
+    agent = trainer.agent_class.from_policy(trainer.policy, observation_keys=trainer.observation_keys)
+    if not hasattr(agent, "temporal_gap") or episodes < 1:
+        return None
+    runtime = TaskRuntime(trainer.config.task, split="val", episode_count=episodes)
+    run_episodes(agent, runtime, runtime.episodes, trainer.config.seed, False, episodes, lambda record: None)
+    return agent.temporal_gap
 
 
 def _peak_memory_mb(who: int) -> float:

@@ -108,9 +108,12 @@ def train(agent: str = typer.Option("chen", "--agent", help="Learning agent plug
     with console.status(f"timing {agent} training updates, {preset} preset (builds train scenes on first use)"):
         r = run_train_bench(agent=agent, preset=preset, num_envs=envs, episodes=episodes, updates=updates,
                             threads=threads)
+    unit = "steps" if r["decisions_per_second"] is None else "decisions"
     table = Table("figure", "value", title=f"{agent} training, {preset} preset, {r['num_envs']} envs x "
-                  f"{r['rollout_steps']} steps per update, {episodes} train episodes, {threads} threads")
+                  f"{r['rollout_steps']} {unit} per update, {episodes} train episodes, {threads} threads")
     table.add_row("end-to-end steps/s", f"{r['steps_per_second']:,.0f}")
+    if r["decisions_per_second"] is not None:
+        table.add_row("policy decisions/s (each an option of env steps)", f"{r['decisions_per_second']:,.1f}")
     for name, label in (("env", "waiting for the env worker"), ("act", "policy in rollout"), ("update", "PPO update")):
         table.add_row(f"time {label}", f"{r['shares'][name]:.0%}")
     shares = r["shares"]
@@ -125,6 +128,9 @@ def train(agent: str = typer.Option("chen", "--agent", help="Learning agent plug
     table.add_row("peak memory, learner (MB)", f"{r['peak_memory_mb']:,.0f}")
     table.add_row("peak memory, env worker incl. pages shared with the learner (MB)",
                   f"{r['worker_peak_memory_mb']:,.0f}")
+    if r["temporal_gap"] is not None:
+        table.add_row(f"temporal gap: sounding steps the policy did not hear ({r['gap_episodes']} val episodes)",
+                      f"{r['temporal_gap']:.0%}")
     console.print(table)
     console.print("where one update's time goes: " + ", ".join(f"{name} {share:.0%}" for name, share in r["top"]))
 
