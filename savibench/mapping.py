@@ -97,8 +97,8 @@ class OccupancyMap:
         """(K, 2) start-frame points in metres -> (K, 2) int cell indices (possibly outside the grid)."""
         return np.rint(np.asarray(points) / self.cell_size).astype(np.int64) + self.centre
 
-    def add_view(self, depth: np.ndarray, pose: np.ndarray) -> None:
-        """Project one depth view, seen from ``pose`` (4,), into the map."""
+    def add_view(self, depth: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        """Project one depth view, seen from ``pose`` (4,), into the map; the (K, 2) cells it made obstacles."""
         points = depth_points(depth)
         low, high = OBSTACLE_HEIGHTS
         points = points[points[:, 2] < high]
@@ -108,14 +108,17 @@ class OccupancyMap:
         inside = ((cells >= 0) & (cells < self.size)).all(axis=1)
         cells, blocking = cells[inside], points[inside, 2] > low
         if len(cells) == 0:
-            return
+            return np.zeros((0, 2), dtype=np.int64)
         self.explored[cells[:, 0], cells[:, 1]] = True
-        self.obstacle[cells[blocking, 0], cells[blocking, 1]] = True
+        blocked = cells[blocking]
+        fresh = blocked[~self.obstacle[blocked[:, 0], blocked[:, 1]]]
+        self.obstacle[blocked[:, 0], blocked[:, 1]] = True
         low_corner, high_corner = cells.min(axis=0), cells.max(axis=0)
         if self.bounds is not None:
             low_corner = np.minimum(low_corner, self.bounds[::2])
             high_corner = np.maximum(high_corner, self.bounds[1::2])
         self.bounds = (int(low_corner[0]), int(high_corner[0]), int(low_corner[1]), int(high_corner[1]))
+        return fresh
 
     def states(self) -> np.ndarray:
         """(size, size) int8: UNEXPLORED, FREE or OBSTACLE per cell."""
@@ -360,13 +363,21 @@ class Navigator:
     remembers a FORWARD that did not move, replans, and returns the :class:`Plan` whose first action it
     expects the agent to take (an agent that overrides it may only STOP, which ends the episode). ``observe``
     and ``plan`` are its two halves, for an agent that plans only on some steps (AV-WaN's waypoints); a plan
-    whose action is not taken must be followed by another ``plan`` before the next ``observe``."""
+    whose action is not taken must be followed by another ``plan`` before the next ``observe``.
 
-    def __init__(self, half_extent: float = MAP_HALF_EXTENT, cell_size: float = CELL_SIZE):
+    With ``reuse_paths`` the rest of the last path is kept, without a search, while the agent walks along it
+    towards the same goal point and no obstacle cell appeared within ``clearance`` of its moves and no move
+    collided: still a shortest path (a part of one is one), though of equal ones maybe not the one a new search
+    would pick, so agents whose results are on the leaderboards plan afresh."""
+
+    def __init__(self, half_extent: float = MAP_HALF_EXTENT, cell_size: float = CELL_SIZE, reuse_paths: bool = False):
         self.map = OccupancyMap(half_extent, cell_size)
         self.planner = LatticePlanner(self.map)
         self.collisions = 0
+        self.reuse_paths = reuse_paths
         self._last: tuple[tuple[int, int, int], int] | None = None  # (lattice state, planned action) last step
+        self._kept: tuple[tuple[float, float], Plan] | None = None  # (goal point, plan) a reused path continues
+        self._fresh: list[np.ndarray] = []  # obstacle cells mapped since the kept plan
 
     def observe(self, depth: np.ndarray, pose: np.ndarray) -> None:
         """Map the view ``depth`` seen from ``pose``, after noticing whether the last planned FORWARD moved."""
@@ -374,14 +385,48 @@ class Navigator:
         if self._last is not None and self._last[1] == MOVE_FORWARD and self._last[0][:2] == here[:2]:
             self.planner.record_collision(here[:2], self._last[0][2])
             self.collisions += 1
+            self._kept = None
         self._last = None
-        self.map.add_view(depth, pose)
+        fresh = self.map.add_view(depth, pose)
+        if self._kept is not None and len(fresh):
+            self._fresh.append(fresh)
 
     def plan(self, pose: np.ndarray, goal_point: np.ndarray) -> Plan:
         """The plan towards ``goal_point`` (start frame, metres) from ``pose``; its action is taken to be taken."""
-        plan = self.planner.plan(pose, goal_point)
-        self._last = (lattice_pose(pose), plan.action)
+        here = lattice_pose(pose)
+        goal = (float(goal_point[0]), float(goal_point[1]))
+        plan = self._continued(here, goal) if self.reuse_paths else None
+        if plan is None:
+            plan = self.planner.plan(pose, goal_point)
+        self._kept, self._fresh = (goal, plan) if self.reuse_paths else None, []
+        self._last = (here, plan.action)
         return plan
+
+    def _continued(self, here: tuple[int, int, int], goal: tuple[float, float]) -> Plan | None:
+        """The kept plan one state on, if the agent took its first action and its moves are still clear."""
+        if self._kept is None or self._kept[0] != goal:
+            return None
+        path = self._kept[1].path[1:]
+        if len(path) < 2 or path[0] != here or not self._clear(path):
+            return None
+        moves = sum(a[:2] != b[:2] for a, b in zip(path, path[1:], strict=False))
+        return Plan(_action(path[0], path[1]), self._kept[1].goal_node, path, float(moves))
+
+    def _clear(self, path: list[tuple[int, int, int]]) -> bool:
+        """Whether no obstacle cell mapped since the kept plan lies in the swept band of the path's moves."""
+        if not self._fresh:
+            return True
+        cells = np.concatenate(self._fresh)
+        per, centre, band = self.map.cells_per_metre, self.map.centre, self.planner.band
+        for a, b in zip(path, path[1:], strict=False):
+            if a[:2] == b[:2]:
+                continue
+            (f0, f1), (r0, r1) = sorted((a[0], b[0])), sorted((a[1], b[1]))
+            inside = ((cells[:, 0] >= centre + f0 * per - band) & (cells[:, 0] <= centre + f1 * per + band)
+                      & (cells[:, 1] >= centre + r0 * per - band) & (cells[:, 1] <= centre + r1 * per + band))
+            if inside.any():
+                return False
+        return True
 
     def step(self, depth: np.ndarray, pose: np.ndarray, goal_point: np.ndarray) -> Plan:
         """This step's plan towards ``goal_point`` (start frame, metres) from ``pose`` after viewing ``depth``."""

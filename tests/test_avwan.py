@@ -78,12 +78,21 @@ def walk(walker: WaypointWalker, pose: np.ndarray, limit: int = 20) -> tuple[lis
 
 
 def block(walker: WaypointWalker, node: tuple[int, int]) -> None:
-    """Mark the 0.1 m cells around a lattice node as obstacles (explored), as a seen piece of furniture."""
+    """Mark the 0.1 m cells around a lattice node as obstacles (explored), as a seen piece of furniture; the
+    walker's next view reports them as the obstacles it mapped, as a real view would."""
     occupancy = walker.navigator.map
     a, b = occupancy.cells(np.array([node], dtype=float))[0]
+    before = occupancy.obstacle.copy()
     occupancy.explored[a - 2 : a + 3, b - 2 : b + 3] = occupancy.obstacle[a - 2 : a + 3, b - 2 : b + 3] = True
     a0, a1, b0, b1 = occupancy.bounds or (a, a, b, b)
     occupancy.bounds = (min(a0, a - 2), max(a1, a + 2), min(b0, b - 2), max(b1, b + 2))  # as add_view keeps them
+    shown, view = np.argwhere(occupancy.obstacle & ~before), occupancy.add_view
+
+    def view_showing_them(depth, pose):
+        occupancy.add_view = view
+        return np.concatenate([view(depth, pose), shown])
+
+    occupancy.add_view = view_showing_them
 
 
 def test_the_acoustic_map_takes_the_heard_intensity_then_averages_and_halves_on_silence():

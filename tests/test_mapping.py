@@ -170,6 +170,32 @@ def test_a_collision_removes_the_move_and_the_navigator_replans():
     assert navigator.step(NOTHING_SEEN, start + [0, 0, 0, 2], goal).length == 5.0 and navigator.collisions == 1
 
 
+def test_a_kept_path_is_walked_without_searching_until_an_obstacle_appears_on_it(monkeypatch):
+    navigator = Navigator(reuse_paths=True)
+    searches = []
+    search = navigator.planner.plan
+    monkeypatch.setattr(navigator.planner, "plan", lambda pose, goal: searches.append(goal) or search(pose, goal))
+    appearing: list[tuple] = []
+
+    def add_view(depth, pose):  # the obstacles the next view shows, as the rectangle helper marks them
+        before = navigator.map.obstacle.copy()
+        for rectangle in appearing:
+            obstacles(navigator.map, *rectangle)
+        return np.argwhere(navigator.map.obstacle & ~before)
+
+    monkeypatch.setattr(navigator.map, "add_view", add_view)
+    goal = np.array([4.0, 0.0])
+    assert navigator.step(NOTHING_SEEN, np.array([0.0, 0.0, 0.0, 0.0]), goal).action == MOVE_FORWARD
+    appearing.append(((1.0, 3.0), (0.6, 0.7)))  # a wall face beside the path: no new search
+    kept = navigator.step(NOTHING_SEEN, np.array([1.0, 0.0, 0.0, 1.0]), goal)
+    assert kept.action == MOVE_FORWARD and kept.length == 3.0 and len(searches) == 1
+    appearing.append(((2.45, 2.55), (-0.3, 0.3)))  # furniture across the path: it searches again
+    replanned = navigator.step(NOTHING_SEEN, np.array([2.0, 0.0, 0.0, 2.0]), goal)
+    assert len(searches) == 2 and replanned.action in (TURN_LEFT, TURN_RIGHT) and replanned.length == 4.0
+    navigator.step(NOTHING_SEEN, np.array([2.0, 0.0, 0.0, 3.0]), np.array([-3.0, 0.0]))  # another goal: search
+    assert len(searches) == 3
+
+
 def test_planning_is_deterministic(room_views):
     def run() -> list[tuple]:
         navigator, plans = Navigator(), []

@@ -146,13 +146,15 @@ class WaypointActorCritic(RecurrentActorCritic):
         """Load weights, refusing in one line those of a policy with other map crops (another preset or version)."""
         theirs = state_dict.get("map_geometry")
         if theirs is not None and not torch.equal(theirs.to(self.map_geometry.dtype), self.map_geometry):
-            cells, pool, acoustic, grid = (int(v) for v in theirs)
-            raise SavibenchError(
-                f"the checkpoint's avwan maps (geometric crop {cells} cells pooled {pool}x, acoustic {acoustic} "
-                f"cells, {grid}x{grid} waypoints) are not those of preset {self.preset!r} "
-                f"({'-'.join(str(int(v)) for v in self.map_geometry)}); pass a checkpoint trained with this preset "
-                "and version.")
+            raise SavibenchError(f"the checkpoint's avwan maps ({_describe(theirs)}) are not those of preset "
+                                 f"{self.preset!r} ({_describe(self.map_geometry)}); pass a checkpoint trained with "
+                                 "this preset and version.")
         return super().load_state_dict(state_dict, strict=strict, assign=assign)
+
+
+def _describe(map_geometry: torch.Tensor) -> str:
+    cells, pool, acoustic, grid = (int(value) for value in map_geometry)
+    return f"geometric crop {cells} cells pooled {pool}x, acoustic {acoustic} cells, {grid}x{grid} waypoints"
 
 
 class AvwanAgent(LearnedAgent):

@@ -22,7 +22,7 @@ there too), or with the episode. STOP is one env step that ends the episode.
 occupancy map around the agent turned to its heading, each input cell the maximum of ``geometric_pool`` x
 ``geometric_pool`` map cells (an obstacle anywhere in it wins, then free); ``acoustic_map`` (20, 20) float32
 intensities of the 1 m acoustic map, turned the same way; and the mask. ``paper`` takes SS's 400 x 400 crop
-(40 m) unpooled; ``cpu`` takes 20 m pooled to 100 x 100 (0.2 m cells) so its CNN costs ~16x less.
+(40 m) unpooled; ``cpu`` takes 20 m pooled to 100 x 100 (0.2 m cells), a sixteenth of the input cells.
 
 Each walker maps every observation it is shown once (keyed by the pose's step count), so the env's option
 loop and an agent's ``act`` may show it the same observation at a decision and at the option's first step.
@@ -94,7 +94,7 @@ class WaypointWalker:
 
     def __init__(self, sizes: MapSizes):
         self.sizes = sizes
-        self.navigator = Navigator()
+        self.navigator = Navigator(reuse_paths=True)
         self.acoustic = AcousticMap()
         self.waypoint: int | None = None  # the running option's waypoint; None: the policy must decide
         self.target: tuple[int, int] | None = None  # its node in the start frame
