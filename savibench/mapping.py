@@ -23,7 +23,8 @@ are scipy's Dijkstra over the states, a move costing 1 (metres, as SPL counts th
 the box around everything mapped, visited and aimed at, plus a margin: beyond it everything is unexplored
 and free, so no shortest path needs to leave it.
 
-*The acoustic map* (:class:`AcousticMap`): AV-WaN's 1 m grid of the intensity heard at each node stood on.
+*The acoustic map* (:class:`AcousticMap`): AV-WaN's 1 m grid of the intensity heard at each node stood on,
+the intensity read from the spectrogram observation by :func:`received_intensity`.
 
 :class:`Navigator` puts the map and the planner together for one episode: map the view, notice a collision (a
 FORWARD that left the pose unchanged), replan, and return the first action towards a goal point.
@@ -40,6 +41,7 @@ from scipy.sparse.csgraph import dijkstra
 from savibench.errors import SavibenchError
 from savibench.goal_estimate import heading_rotation
 from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
+from savibench.sim.audio import N_FFT, POOL, WIN_LENGTH
 from savibench.sim.navgrid import AGENT_RADIUS
 from savibench.sim.render import HFOV_DEGREES, MAX_DEPTH
 from savibench.sim.types import EAR_HEIGHT
@@ -51,6 +53,8 @@ UNEXPLORED, FREE, OBSTACLE = 0, 1, 2  # cell states of OccupancyMap.states and t
 TURN_COST = 0.01  # a turn's cost against a 1 m move: it only breaks ties between paths of equal length
 LATTICE_STEPS = np.array([[1, 0], [0, -1], [-1, 0], [0, 1]])  # node offset of FORWARD, per quarter turn left
 BOX_MARGIN = 2  # nodes of free lattice kept around the planning box
+ONSET_LEVEL = 0.01  # a time block whose energy reaches this share of the loudest block's is the onset
+HANN_POWER = 0.375  # mean of the squared Hann window: the share of a frame's power it keeps
 
 
 def depth_points(depth: np.ndarray) -> np.ndarray:
@@ -93,8 +97,8 @@ class OccupancyMap:
         """(K, 2) start-frame points in metres -> (K, 2) int cell indices (possibly outside the grid)."""
         return np.rint(np.asarray(points) / self.cell_size).astype(np.int64) + self.centre
 
-    def add_view(self, depth: np.ndarray, pose: np.ndarray) -> None:
-        """Project one depth view, seen from ``pose`` (4,), into the map."""
+    def add_view(self, depth: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        """Project one depth view, seen from ``pose`` (4,), into the map; the (K, 2) cells it made obstacles."""
         points = depth_points(depth)
         low, high = OBSTACLE_HEIGHTS
         points = points[points[:, 2] < high]
@@ -104,14 +108,17 @@ class OccupancyMap:
         inside = ((cells >= 0) & (cells < self.size)).all(axis=1)
         cells, blocking = cells[inside], points[inside, 2] > low
         if len(cells) == 0:
-            return
+            return np.zeros((0, 2), dtype=np.int64)
         self.explored[cells[:, 0], cells[:, 1]] = True
-        self.obstacle[cells[blocking, 0], cells[blocking, 1]] = True
+        blocked = cells[blocking]
+        fresh = blocked[~self.obstacle[blocked[:, 0], blocked[:, 1]]]
+        self.obstacle[blocked[:, 0], blocked[:, 1]] = True
         low_corner, high_corner = cells.min(axis=0), cells.max(axis=0)
         if self.bounds is not None:
             low_corner = np.minimum(low_corner, self.bounds[::2])
             high_corner = np.maximum(high_corner, self.bounds[1::2])
         self.bounds = (int(low_corner[0]), int(high_corner[0]), int(low_corner[1]), int(high_corner[1]))
+        return fresh
 
     def states(self) -> np.ndarray:
         """(size, size) int8: UNEXPLORED, FREE or OBSTACLE per cell."""
@@ -141,6 +148,32 @@ def egocentric_cells(pose: np.ndarray, size: int, cell_size: float, centre: int,
     where = pose[:2] + offsets @ heading_rotation(np.array([quarter_turns]))[0].T
     cells = np.rint(where / cell_size).astype(np.int64) + centre
     return cells, ((cells >= 0) & (cells < grid_size)).all(axis=1)
+
+
+def received_intensity(spectrogram: np.ndarray) -> float:
+    """The intensity AV-WaN's acoustic map records, read from one (65, 26, 2) spectrogram observation; 0 when
+    it is all zeros (silent).
+
+    AV-WaN takes the mean square of the 150 waveform samples after the onset (the first sample above 10 % of
+    the peak). The env gives only the spectrogram (log1p of 4x4 block means of STFT magnitudes), so this is its
+    spectral counterpart: each block mean, expm1-ed, stands for the magnitudes of its 4 bins x 4 frames;
+    Parseval turns a time block's squared magnitudes into the mean square of the samples those frames saw
+    (over the Hann window's power), times 4/pi because the square of a block's mean magnitude underestimates
+    the mean of its squares by that factor for noise-like sound; the onset is the first time block (40 ms) whose
+    energy reaches 1 % of the loudest block's (10 % in amplitude, AV-WaN's threshold), and the intensity is the
+    mean square, averaged over the ears, of that block or the next, whichever is louder (an onset inside a block
+    leaves part of it silent, as does the padding before the first frame). White noise of mean square s reads
+    0.95-1.1 s."""
+    magnitude = np.expm1(np.asarray(spectrogram, dtype=np.float64))
+    if magnitude.shape != (65, 26, 2):
+        raise SavibenchError(f"a spectrogram observation is (65, 26, 2), got shape {magnitude.shape}.")
+    if not magnitude.any():
+        return 0.0
+    block_energy = POOL * (magnitude**2).sum(axis=0)  # (26 time blocks, 2 ears): one frame's |X|^2, one-sided
+    mean_square = 2 * block_energy / (N_FFT * WIN_LENGTH * HANN_POWER) * (4 / np.pi)
+    loudness = mean_square.mean(axis=1)
+    onset = int(np.argmax(loudness >= ONSET_LEVEL * loudness.max()))
+    return float(loudness[onset : onset + 2].max())
 
 
 class AcousticMap:
@@ -201,15 +234,9 @@ class LatticePlanner:
     def plan(self, pose: np.ndarray, goal_point: np.ndarray) -> Plan:
         """The first action of a shortest path from ``pose`` to the reachable node nearest ``goal_point``
         (start frame, metres); of equally near nodes, the cheapest to reach."""
-        f, r, heading = lattice_pose(pose)
-        if max(abs(f), abs(r)) > self.reach:
-            raise SavibenchError(f"pose ({f}, {r}) is beyond the map's {self.reach} m; make the map larger.")
-        self._visit(f, r)
-        box = self._box(np.asarray(goal_point, dtype=np.float64))
-        free = self._free_moves(box)  # (F, R, 4)
-        shape = free.shape
-        cost, predecessors = dijkstra(self._graph(free), indices=self._state(box, f, r, heading),
-                                      return_predecessors=True)
+        goal_point = np.asarray(goal_point, dtype=np.float64)
+        box, cost, predecessors = self._search(pose, goal_point[None])
+        shape = (box[1] - box[0] + 1, box[3] - box[2] + 1, 4)
         node_cost = cost.reshape(shape).min(axis=2)
         nf, nr = np.meshgrid(np.arange(box[0], box[1] + 1), np.arange(box[2], box[3] + 1), indexing="ij")
         miss = np.where(np.isfinite(node_cost), np.hypot(nf - goal_point[0], nr - goal_point[1]), np.inf)
@@ -221,17 +248,43 @@ class LatticePlanner:
         moves = sum(a[:2] != b[:2] for a, b in zip(path, path[1:], strict=False))
         return Plan(action, (int(box[0] + gf), int(box[2] + gr)), path, float(moves))
 
+    def reachable(self, pose: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+        """(K,) bool: whether a path on the map leads from ``pose`` to each of the lattice ``nodes`` (K, 2)
+        (start frame); nodes beyond the map's reach are not reachable."""
+        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1, 2)
+        inside = (np.abs(nodes) <= self.reach).all(axis=1)
+        box, cost, _ = self._search(pose, nodes[inside].astype(np.float64), with_paths=False)
+        node_cost = cost.reshape(box[1] - box[0] + 1, box[3] - box[2] + 1, 4).min(axis=2)
+        found = np.zeros(len(nodes), dtype=bool)
+        found[inside] = np.isfinite(node_cost[nodes[inside, 0] - box[0], nodes[inside, 1] - box[2]])
+        return found
+
+    def _search(self, pose: np.ndarray, goal_points: np.ndarray, with_paths: bool = True
+                ) -> tuple[tuple[int, int, int, int], np.ndarray, np.ndarray | None]:
+        """Dijkstra from ``pose`` over the box that holds ``goal_points`` (K, 2): the box, the cost of every
+        (node, heading) state in it (flat, inf where unreachable) and the predecessors (if ``with_paths``)."""
+        f, r, heading = lattice_pose(pose)
+        if max(abs(f), abs(r)) > self.reach:
+            raise SavibenchError(f"pose ({f}, {r}) is beyond the map's {self.reach} m; make the map larger.")
+        self._visit(f, r)
+        box = self._box(goal_points)
+        found = dijkstra(self._graph(self._free_moves(box)), indices=self._state(box, f, r, heading),
+                         return_predecessors=with_paths)
+        return (box, *found) if with_paths else (box, found, None)
+
     def _visit(self, f: int, r: int) -> None:
         v = self.visited or (f, f, r, r)
         self.visited = (min(v[0], f), max(v[1], f), min(v[2], r), max(v[3], r))
 
-    def _box(self, goal_point: np.ndarray) -> tuple[int, int, int, int]:
+    def _box(self, goal_points: np.ndarray) -> tuple[int, int, int, int]:
         """Node bounds (f min, f max, r min, r max) holding the map's explored cells, the visited nodes and
-        the goal point, widened by BOX_MARGIN and clipped to the map."""
+        the goal points (K, 2), widened by BOX_MARGIN and clipped to the map."""
         lo = [self.visited[0], self.visited[2]]
         hi = [self.visited[1], self.visited[3]]
-        gf, gr = np.clip(np.rint(goal_point), -self.reach, self.reach).astype(int)
-        lo, hi = [min(lo[0], gf), min(lo[1], gr)], [max(hi[0], gf), max(hi[1], gr)]
+        goals = np.clip(np.rint(goal_points), -self.reach, self.reach).astype(int).reshape(-1, 2)
+        if len(goals):
+            lo = [min(lo[0], int(goals[:, 0].min())), min(lo[1], int(goals[:, 1].min()))]
+            hi = [max(hi[0], int(goals[:, 0].max())), max(hi[1], int(goals[:, 1].max()))]
         if self.map.bounds is not None:
             per, c = self.map.cells_per_metre, self.map.centre
             a0, a1, b0, b1 = self.map.bounds
@@ -308,21 +361,74 @@ def _action(here: tuple[int, int, int], there: tuple[int, int, int]) -> int:
 class Navigator:
     """Map, collision memory and planner of one episode: ``step(depth, pose, goal_point)`` maps the view,
     remembers a FORWARD that did not move, replans, and returns the :class:`Plan` whose first action it
-    expects the agent to take (an agent that overrides it may only STOP, which ends the episode)."""
+    expects the agent to take (an agent that overrides it may only STOP, which ends the episode). ``observe``
+    and ``plan`` are its two halves, for an agent that plans only on some steps (AV-WaN's waypoints); a plan
+    whose action is not taken must be followed by another ``plan`` before the next ``observe``.
 
-    def __init__(self, half_extent: float = MAP_HALF_EXTENT, cell_size: float = CELL_SIZE):
+    With ``reuse_paths`` the rest of the last path is kept, without a search, while the agent walks along it
+    towards the same goal point and no obstacle cell appeared within ``clearance`` of its moves and no move
+    collided: still a shortest path (a part of one is one), though of equal ones maybe not the one a new search
+    would pick, so agents whose results are on the leaderboards plan afresh."""
+
+    def __init__(self, half_extent: float = MAP_HALF_EXTENT, cell_size: float = CELL_SIZE, reuse_paths: bool = False):
         self.map = OccupancyMap(half_extent, cell_size)
         self.planner = LatticePlanner(self.map)
         self.collisions = 0
+        self.reuse_paths = reuse_paths
         self._last: tuple[tuple[int, int, int], int] | None = None  # (lattice state, planned action) last step
+        self._kept: tuple[tuple[float, float], Plan] | None = None  # (goal point, plan) a reused path continues
+        self._fresh: list[np.ndarray] = []  # obstacle cells mapped since the kept plan
 
-    def step(self, depth: np.ndarray, pose: np.ndarray, goal_point: np.ndarray) -> Plan:
-        """This step's plan towards ``goal_point`` (start frame, metres) from ``pose`` after viewing ``depth``."""
+    def observe(self, depth: np.ndarray, pose: np.ndarray) -> None:
+        """Map the view ``depth`` seen from ``pose``, after noticing whether the last planned FORWARD moved."""
         here = lattice_pose(pose)
         if self._last is not None and self._last[1] == MOVE_FORWARD and self._last[0][:2] == here[:2]:
             self.planner.record_collision(here[:2], self._last[0][2])
             self.collisions += 1
-        self.map.add_view(depth, pose)
-        plan = self.planner.plan(pose, goal_point)
+            self._kept = None
+        self._last = None
+        fresh = self.map.add_view(depth, pose)
+        if self._kept is not None and len(fresh):
+            self._fresh.append(fresh)
+
+    def plan(self, pose: np.ndarray, goal_point: np.ndarray) -> Plan:
+        """The plan towards ``goal_point`` (start frame, metres) from ``pose``; its action is taken to be taken."""
+        here = lattice_pose(pose)
+        goal = (float(goal_point[0]), float(goal_point[1]))
+        plan = self._continued(here, goal) if self.reuse_paths else None
+        if plan is None:
+            plan = self.planner.plan(pose, goal_point)
+        self._kept, self._fresh = (goal, plan) if self.reuse_paths else None, []
         self._last = (here, plan.action)
         return plan
+
+    def _continued(self, here: tuple[int, int, int], goal: tuple[float, float]) -> Plan | None:
+        """The kept plan one state on, if the agent took its first action and its moves are still clear."""
+        if self._kept is None or self._kept[0] != goal:
+            return None
+        path = self._kept[1].path[1:]
+        if len(path) < 2 or path[0] != here or not self._clear(path):
+            return None
+        moves = sum(a[:2] != b[:2] for a, b in zip(path, path[1:], strict=False))
+        return Plan(_action(path[0], path[1]), self._kept[1].goal_node, path, float(moves))
+
+    def _clear(self, path: list[tuple[int, int, int]]) -> bool:
+        """Whether no obstacle cell mapped since the kept plan lies in the swept band of the path's moves."""
+        if not self._fresh:
+            return True
+        cells = np.concatenate(self._fresh)
+        per, centre, band = self.map.cells_per_metre, self.map.centre, self.planner.band
+        for a, b in zip(path, path[1:], strict=False):
+            if a[:2] == b[:2]:
+                continue
+            (f0, f1), (r0, r1) = sorted((a[0], b[0])), sorted((a[1], b[1]))
+            inside = ((cells[:, 0] >= centre + f0 * per - band) & (cells[:, 0] <= centre + f1 * per + band)
+                      & (cells[:, 1] >= centre + r0 * per - band) & (cells[:, 1] <= centre + r1 * per + band))
+            if inside.any():
+                return False
+        return True
+
+    def step(self, depth: np.ndarray, pose: np.ndarray, goal_point: np.ndarray) -> Plan:
+        """This step's plan towards ``goal_point`` (start frame, metres) from ``pose`` after viewing ``depth``."""
+        self.observe(depth, pose)
+        return self.plan(pose, goal_point)
