@@ -58,7 +58,8 @@ from savibench.leaderboard import DEFAULT_ROOT, board_path
 
 PLAN_PATH = Path("leaderboards/plan.toml")
 PLAN_KEYS = {"preset", "budget", "entry"}
-ENTRY_KEYS = {"agent", "tasks", "train_task", "seeds", "perfect_stopping", "train", "checkpoint", "episodes"}
+ENTRY_KEYS = {"agent", "tasks", "train_task", "seeds", "perfect_stopping", "train", "checkpoint", "episodes",
+              "ablation"}
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,7 @@ class PlanEntry:
     train: tuple[str, ...] | None = None  # an offline-trained agent's own command, with {run} and {seed}
     checkpoint: str | None = None  # the file its train command leaves, with {run}
     episodes: int | None = None  # only the first N episodes of each task (quick plans and tests)
+    ablation: str | None = None  # a named variant the agent trains as (SAVi's ablations: --ablation)
 
 
 @dataclass(frozen=True)
@@ -133,7 +135,7 @@ def _entry(where: str, table: dict) -> PlanEntry:
                      train_task=str(table.get("train_task", "unheard")), seeds=tuple(seeds),
                      perfect_stopping=bool(table.get("perfect_stopping", False)),
                      train=tuple(train) if train is not None else None, checkpoint=table.get("checkpoint"),
-                     episodes=episodes)
+                     episodes=episodes, ablation=table.get("ablation"))
 
 
 def load_plan(path: str | Path = PLAN_PATH, runs: Path | None = None, board: Path | None = None) -> Plan:
@@ -189,7 +191,8 @@ def run_folder(plan: Plan, entry: PlanEntry, seed: int) -> Path:
     tag = simulator_tag()
     if entry.train is None and not _learns(entry.agent):
         return plan.runs / f"{entry.agent}{'-ps' if entry.perfect_stopping else ''}-{plan.preset}-{tag}-s{seed}"
-    return plan.runs / f"{entry.agent}-{entry.train_task}-{plan.preset}-{tag}-s{seed}"
+    variant = f"-{entry.ablation}" if entry.ablation else ""
+    return plan.runs / f"{entry.agent}{variant}-{entry.train_task}-{plan.preset}-{tag}-s{seed}"
 
 
 def _train_step(plan: Plan, entry: PlanEntry, seed: int, run: Path) -> Step | None:
@@ -199,6 +202,7 @@ def _train_step(plan: Plan, entry: PlanEntry, seed: int, run: Path) -> Step | No
         return None
     argv = ["savibench", "train", "--agent", entry.agent, "--task", entry.train_task,
             "--preset", plan.preset, "--steps", str(plan.budget), "--seed", str(seed), "--out", str(run)]
+    argv += ["--ablation", entry.ablation] if entry.ablation else []
     if (run / "checkpoint.pt").is_file():
         argv.append("--resume")
     return Step("train", tuple(argv), run)

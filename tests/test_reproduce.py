@@ -28,6 +28,9 @@ def test_the_shipped_plan_names_installed_agents_and_gives_every_learner_the_one
     assert trains and all(s.argv[s.argv.index("--steps") + 1] == str(plan.budget) for s in trains)
     assert {e.agent for e in plan.entries} >= {"oracle", "random", "chen", "gan"}
     assert all(simulator_tag() in str(s.output) for s in steps)  # runs of older homes are never resumed
+    ablations = [s for s in trains if "--ablation" in s.argv]
+    assert {s.argv[s.argv.index("--ablation") + 1] for s in ablations} >= {"c-only", "l-only", "no-aggregation"}
+    assert all(f"savi-{s.argv[s.argv.index('--ablation') + 1]}-" in str(s.output) for s in ablations)
 
 
 @pytest.mark.parametrize("body, message", [

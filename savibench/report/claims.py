@@ -118,7 +118,7 @@ def difference(sources: Sources, claim: Claim) -> PairedDifference | str:
     """The claim's paired difference, or why there is none yet."""
     entries = [current_entry(sources, task, method) for method, task in ((claim.a, claim.task_a),
                                                                           (claim.b, claim.task_b))]
-    missing = [f"{m.label}{'-' + m.ablation if m.ablation else ''} on {t}"
+    missing = [f"{m.label}{'/' + m.ablation if m.ablation else ''} on {t}"
                for e, m, t in zip(entries, (claim.a, claim.b), (claim.task_a, claim.task_b), strict=True) if e is None]
     if missing:
         return "not yet (no entry: " + ", ".join(missing) + ")"

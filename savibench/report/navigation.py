@@ -179,13 +179,13 @@ def table2(sources: Sources) -> list[str]:
 def table3(sources: Sources) -> list[str]:
     """Table 3: SAVi's ablations on unheard sounds (rows 'not yet' until their entries exist)."""
     return ["## Table 3: SAVi's ablations (unheard sounds)", "",
-            "An ablation's entry is found by the agent `savi` and its `ablation` field (or its budget's "
-            "`training_ablation`), or as an agent named `savi-ABLATION`.", "",
+            "An ablation's entry is the agent `savi` with that variant (`savibench train --agent savi --ablation "
+            "NAME`; on the boards `savi/NAME`).", "",
             *navigation_table(sources, "unheard", TABLE3_METHODS, TABLE3_ABLATIONS)]
 
 
 def _known(entry: dict) -> bool:
-    return any(entry_label(entry) in (m.label, f"{m.label}-{m.ablation}") for m in (*METHODS, *TABLE3_METHODS))
+    return any(entry_label(entry) in (m.label, f"{m.label}/{m.ablation}") for m in (*METHODS, *TABLE3_METHODS))
 
 
 def older_entries(sources: Sources) -> list[str]:

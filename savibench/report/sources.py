@@ -38,8 +38,9 @@ def acoustics_of(entry: dict) -> str:
 
 
 def entry_ablation(entry: dict) -> str | None:
-    """The SAVi ablation an entry evaluates (its ``ablation`` field or its budget's ``training_ablation``)."""
-    return entry.get("ablation") or (entry.get("budget") or {}).get("training_ablation")
+    """The SAVi ablation an entry evaluates (its ``variant``, as results and leaderboards record it, or its
+    budget's ``training_ablation``)."""
+    return entry.get("variant") or entry.get("ablation") or (entry.get("budget") or {}).get("training_ablation")
 
 
 def is_current(entry: dict) -> bool:
