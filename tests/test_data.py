@@ -29,6 +29,7 @@ from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.episodes import Episode
 from savibench.errors import SavibenchError
 from savibench.sim.scene import load_scene
+from savibench.sim.sounds import load_sound_bank
 
 SPEC = AudioPairsSpec(split="train", pairs=48, seed=3, homes=1)
 
@@ -122,7 +123,7 @@ def test_distractor_pairs_keep_the_targets_draws_and_sound_as_the_distractor_tas
         assert mixed[key].tobytes() == plain[key].tobytes(), key
     assert not np.array_equal(mixed["spectrogram"], plain["spectrogram"])  # (it fails if the distractor is silent)
     scene = load_scene("train", 0, "cpu")
-    names = TaskRuntime("distractor", split="train").distractor_types()
+    names = load_sound_bank().distractor_names("train")  # the distractor task's train homes hear the train set
     episodes = []
     for k in range(4):  # the distractor task's env at the pair's pose, with the pair's distractor where it was put
         obj = scene.object(int(mixed["object_id"][k]))

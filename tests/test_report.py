@@ -97,7 +97,7 @@ def test_a_paper_agent_sits_beside_the_papers_row_and_older_homes_are_kept_apart
     markdown = build_report(root).markdown
     assert "| Chen et al. (AV-Nav) | not yet (an entry made on homes g1 is listed apart) |" in _unheard_table(markdown)
     older = markdown[markdown.index("## Entries made on older homes"):markdown.index("## The paper's claims")]
-    assert f"| unheard | chen 1.0 | {success} |" in older and "cpu, g1, a1" in older
+    assert f"| unheard | chen 1.0 | {success} |" in older and "cpu, g1, -" in older  # its acoustics as recorded
 
 
 @pytest.mark.parametrize(("low", "high", "expected"), [(0.01, 0.2, HELD), (-0.2, -0.01, NOT_HELD),
