@@ -29,8 +29,8 @@ Each entry and seed becomes three kinds of step, each one a plain ``savibench`` 
   into ``RUN = leaderboards/runs/{agent}-{train_task}-{preset}-{simulator}-s{seed}`` (``{simulator}`` is
   :func:`simulator_tag`, e.g. ``g3a1``: a new generator or acoustics version starts new runs), with
   ``--resume`` once ``RUN`` holds a checkpoint (a finished run returns at once); an entry's own ``train``
-  command replaces it (``{run}`` and ``{seed}`` are filled in). Agents that neither learn nor name a
-  ``train`` command are only evaluated.
+  command replaces it (``{run}`` and ``{seed}`` are filled in; it gets ``--resume`` too). Agents that neither
+  learn nor name a ``train`` command are only evaluated.
 * **eval**: ``savibench eval`` of the checkpoint (``RUN/checkpoint.pt``, the one whose budget is the plan's,
   or the entry's ``checkpoint``) on each task into ``RUN/results-{task}.json``; it resumes an unfinished file,
   and a complete one is not run again.
@@ -196,15 +196,15 @@ def run_folder(plan: Plan, entry: PlanEntry, seed: int) -> Path:
 
 
 def _train_step(plan: Plan, entry: PlanEntry, seed: int, run: Path) -> Step | None:
-    if entry.train is not None:
-        return Step("train", tuple(part.format(run=run, seed=seed) for part in entry.train), run)
+    resume = ("--resume",) if (run / "checkpoint.pt").is_file() else ()
+    if entry.train is not None:  # savibench's trainers all take --resume for a run folder they started
+        return Step("train", (*(part.format(run=run, seed=seed) for part in entry.train), *resume), run)
     if not _learns(entry.agent):
         return None
     argv = ["savibench", "train", "--agent", entry.agent, "--task", entry.train_task,
             "--preset", plan.preset, "--steps", str(plan.budget), "--seed", str(seed), "--out", str(run)]
     argv += ["--ablation", entry.ablation] if entry.ablation else []
-    if (run / "checkpoint.pt").is_file():
-        argv.append("--resume")
+    argv += resume
     return Step("train", tuple(argv), run)
 
 
