@@ -15,7 +15,8 @@ one-hot category (the task's ``category`` observation) is also an input of the l
 paper does for SAVi's; a checkpoint trained without it is refused there.
 
 Weights: ``--checkpoint`` takes a supervised checkpoint (``RUN_DIR/best.pt`` of ``savibench data train``); the
-shipped ``weights/gan-location-cpu.pt`` (float16) is used when none is given and it exists.
+shipped ``weights/gan-location-cpu.pt`` (float16; the best epoch of ``leaderboards/runs/gan-unheard-cpu-g4a2-s0``,
+homes g4, acoustics a2) is used when none is given and it exists.
 
     savibench data audio --split train --pairs 20000 && savibench data audio --split val --pairs 2000
     savibench data train --module location --out runs/gan-location

@@ -6,10 +6,10 @@ The network is :class:`savibench.train.descriptor_policy.GoalDescriptorPolicy`: 
 fusion, transformer and heads (:mod:`savibench.train.scene_memory`), and the goal descriptor f_D with f_λ
 (:class:`~savibench.train.descriptor_policy.GoalDescriptor`). The category predictor is pretrained offline and
 frozen: by default the shipped ``weights/savi-category-cpu.pt`` (float16), the best epoch of
-``leaderboards/runs/descriptor-category-g3-cpu-s0`` (``savibench data train --module category`` on 20k g3 pairs,
-88 % val accuracy); ``--category-checkpoint`` takes another (refused in one line if it is not a category
-predictor of the run's preset). The location predictor trains on each update's rollout (5 epochs of MSE on the
-sounding steps, Adam 1e-3, no RL gradient), from the training-only label ``goal_vector``.
+``leaderboards/runs/descriptor-category-g4a2-cpu-s0`` (``savibench data train --module category`` on 20k pairs of
+homes g4 with acoustics a2, 87.6 % val accuracy); ``--category-checkpoint`` takes another (refused in one line if it
+is not a category predictor of the run's preset). The location predictor trains on each update's rollout (5 epochs
+of MSE on the sounding steps, Adam 1e-3, no RL gradient), from the training-only label ``goal_vector``.
 
 Two stages, as SMT+Audio (:mod:`savibench_agents.smt`): ``savibench train --agent savi`` runs both, stage 1
 (memory 1, everything but the category predictor trains) on the first half of ``--steps`` into ``OUT/stage-1``,
