@@ -110,7 +110,8 @@ def test_leaderboard_flags_listening_entries_made_on_older_acoustics() -> None:
 
     shipped = {e["agent"]: e for e in json.loads((Path(__file__).parents[1] / "leaderboards" / "unheard.json")
                                                  .read_text())["entries"]}
-    heard_before = dict(shipped["gan"], listens=True)  # boards before a2 did not record the acoustics: a1
+    heard_before = {k: v for k, v in shipped["gan"].items() if k != "acoustics_version"}  # as boards before a2 ...
+    heard_before["listens"] = True  # ... recorded it: without the acoustics, so a1
     heard_now = dict(shipped["gan"], agent="later", listens=True, acoustics_version=ACOUSTICS_VERSION)
     deaf = {k: v for k, v in shipped["random"].items() if k not in ("listens", "acoustics_version")}
     table = board_markdown({"task": "unheard", "entries": [heard_before, heard_now, deaf]})
