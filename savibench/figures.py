@@ -13,7 +13,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 
 from savibench.sim.scene import Scene  # noqa: E402
 from savibench.sim.semantics import ROOM_TYPES  # noqa: E402
-from savibench.sim.types import WIDE_OPENING, ZONE_BOUNDARY  # noqa: E402
+from savibench.sim.types import DOOR, WIDE_OPENING, ZONE_BOUNDARY, doorway_kinds  # noqa: E402
 
 _ROOM_CMAP = plt.get_cmap("Pastel1", len(ROOM_TYPES))
 
@@ -83,10 +83,10 @@ def save_scene_map(scene: Scene, path: Path, ids: bool = False) -> Path:
     ymax = max(r.bounds[3] for r in scene.rooms)
     fig, ax = plt.subplots(figsize=(max(6, xmax * 0.45), max(4, ymax * 0.45)), dpi=150)
     draw_scene_map(scene, ax, ids=ids)
-    wide = sum(d.kind == WIDE_OPENING for d in scene.doorways)
-    zones = sum(d.kind == ZONE_BOUNDARY for d in scene.doorways)
-    ax.set_title(f"{scene.scene_id}: {len(scene.rooms)} rooms and zones, {len(scene.doorways) - wide - zones} doors, "
-                 f"{wide} wide openings (green dashes), {zones} zone boundaries (grey dots), {len(scene.objects)} "
+    kinds = doorway_kinds(scene.doorways)
+    ax.set_title(f"{scene.scene_id}: {len(scene.rooms)} rooms and zones, {kinds[DOOR]} doors, "
+                 f"{kinds[WIDE_OPENING]} wide openings (green dashes), {kinds[ZONE_BOUNDARY]} zone boundaries (grey "
+                 f"dots), {len(scene.objects)} "
                  f"objects, {scene.num_nodes} nodes", fontsize=8)
     return save_figure(fig, path)
 

@@ -43,6 +43,7 @@ Every learning agent gets the plan's one ``budget``; an entry cannot set its own
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import shlex
@@ -171,7 +172,9 @@ def load_plan(path: str | Path = PLAN_PATH, runs: Path | None = None, board: Pat
     return Plan(preset, budget, entries, runs=runs or folder / "runs", board=board or folder)
 
 
+@functools.cache
 def _learns(agent: str) -> bool:
+    """Whether installed agent ``agent`` trains (asked once per process: a plugin's class does not change)."""
     from savibench.agents import get_plugin
 
     return bool(getattr(get_plugin(agent).load(), "trains", False))
@@ -228,11 +231,11 @@ def plan_steps(plan: Plan, agents: tuple[str, ...] = (), tasks: tuple[str, ...] 
             chosen = [t for t in entry.tasks if not tasks or t in tasks]
             train = _train_step(plan, entry, seed, run) if chosen else None
             steps += [train] if train else []
+            checkpoint = _checkpoint(entry, run)
             for task in chosen:
                 results = run / f"results-{task}.json"
                 argv = ["savibench", "eval", "--agent", entry.agent, "--task", task,
                         "--seed", "0", "--out", str(results)]
-                checkpoint = _checkpoint(entry, run)
                 argv += ["--checkpoint", checkpoint] if checkpoint else []
                 argv += ["--perfect-stopping"] if entry.perfect_stopping else []
                 argv += ["--episodes", str(entry.episodes)] if entry.episodes else []
@@ -252,8 +255,8 @@ def _complete(results: Path) -> bool:
 
 def _on_board(plan: Plan, results: Path) -> bool:
     """Whether this very results file (by content) is already an entry of its task's board."""
-    task = json.loads(results.read_text())["task"]
-    digest = hashlib.sha256(results.read_bytes()).hexdigest()[:12]
+    content = results.read_bytes()
+    task, digest = json.loads(content)["task"], hashlib.sha256(content).hexdigest()[:12]
     board = board_path(task, plan.board)
     return board.is_file() and any(e["results"].endswith(f"-{digest}.json")
                                    for e in json.loads(board.read_text())["entries"])

@@ -52,7 +52,7 @@ import numpy as np
 import torch
 
 from savibench.envs.core import DISTRACTOR_HEIGHT, _heading_frame
-from savibench.envs.runtime import heard_distractor_split, heard_split
+from savibench.envs.runtime import distractor_clip, heard_distractor_split, heard_split, target_clip
 from savibench.episodes import MIN_DISTRACTOR_DISTANCE, split_counts
 from savibench.errors import SavibenchError
 from savibench.sim.acoustics import ACOUSTICS_VERSION, SceneAcoustics
@@ -180,17 +180,11 @@ class _PairRenderer:
 
     def clip_id(self, category: str) -> str:
         """The registered clip of ``category``'s heard third (the env's clip id)."""
-        clip_id = f"{category}/{self.sound_split}"
-        if not self.audio.has_clip(clip_id):
-            self.audio.add_clip(clip_id, self.bank.clip(category, self.sound_split))
-        return clip_id
+        return target_clip(self.audio, self.bank, category, self.sound_split)
 
     def distractor_clip_id(self, name: str) -> str:
         """The registered clip of distractor sound ``name`` (the env's clip id)."""
-        clip_id = f"distractor/{name}"
-        if not self.audio.has_clip(clip_id):
-            self.audio.add_clip(clip_id, self.bank.distractor(name))
-        return clip_id
+        return distractor_clip(self.audio, self.bank, name)
 
     def render(self, sources: list[list[SoundSource]]) -> np.ndarray:
         """float16 spectrograms (n, 65, 26, 2), each of its pair's sources heard together, :data:`RENDER_BATCH`

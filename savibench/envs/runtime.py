@@ -51,6 +51,22 @@ def heard_distractor_split(task: Task, split: str) -> str | None:
     return task.distractors if split == task.scene_split else split
 
 
+def target_clip(audio: AudioRenderer, bank: SoundBank, category: str, sound_split: str) -> str:
+    """The clip id of ``category``'s ``sound_split`` third in ``audio``, registered from ``bank`` on first use."""
+    clip_id = f"{category}/{sound_split}"
+    if not audio.has_clip(clip_id):
+        audio.add_clip(clip_id, bank.clip(category, sound_split))
+    return clip_id
+
+
+def distractor_clip(audio: AudioRenderer, bank: SoundBank, name: str) -> str:
+    """The clip id of distractor sound ``name`` in ``audio``, registered from ``bank`` on first use."""
+    clip_id = f"distractor/{name}"
+    if not audio.has_clip(clip_id):
+        audio.add_clip(clip_id, bank.distractor(name))
+    return clip_id
+
+
 class TaskRuntime:
     """Episodes, scenes, clips and RIRs of one task on one split."""
 
@@ -176,9 +192,7 @@ class TaskRuntime:
 
         On a task with an attacker the attacker replaces the static distractor (None here).
         """
-        target = f"{episode.sound_id}/{self.sound_split}"
-        if not self.audio.has_clip(target):
-            self.audio.add_clip(target, self.bank.clip(episode.sound_id, self.sound_split))
+        target = target_clip(self.audio, self.bank, episode.sound_id, self.sound_split)
         distractor = None
         if episode.distractor_sound_id is not None and self.task.attacker == "none":
             distractor = self.distractor_clip(episode.distractor_sound_id)
@@ -186,10 +200,7 @@ class TaskRuntime:
 
     def distractor_clip(self, name: str) -> str:
         """The clip id of distractor sound ``name``, registered on first use."""
-        clip_id = f"distractor/{name}"
-        if not self.audio.has_clip(clip_id):
-            self.audio.add_clip(clip_id, self.bank.distractor(name))
-        return clip_id
+        return distractor_clip(self.audio, self.bank, name)
 
     def attacker(self) -> ScriptedAttacker | None:
         """A new scripted sound attacker for an env of this runtime, or None when the task has none."""

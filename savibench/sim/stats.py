@@ -17,7 +17,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from savibench.sim import navgrid
 from savibench.sim.scene import Scene
-from savibench.sim.types import WIDE_OPENING, ZONE_BOUNDARY
+from savibench.sim.types import DOOR, WIDE_OPENING, ZONE_BOUNDARY, doorway_kinds
 
 MAX_STEPS = 500
 
@@ -85,8 +85,7 @@ def scene_statistics(scene: Scene, rng: np.random.Generator, goals: int = 20, wa
             successes.append(random_walk_success(scene, int(goal_id), starts, rng).mean())
             crossed += openings_on_path(scene, int(goal_id), starts).tolist()
         shared.append(counts[scene.objects[goal_id].category] > 1)
-    wide = sum(d.kind == WIDE_OPENING for d in scene.doorways)
-    zones = sum(d.kind == ZONE_BOUNDARY for d in scene.doorways)
+    kinds = doorway_kinds(scene.doorways)
     areas: dict[str, list[int]] = {}
     for room in scene.rooms:
         x0, y0, x1, y1 = room.bounds
@@ -97,9 +96,9 @@ def scene_statistics(scene: Scene, rng: np.random.Generator, goals: int = 20, wa
         "rooms": len(scene.rooms),
         "room_types": {t: len(a) for t, a in sorted(areas.items())},
         "room_areas": {t: a for t, a in sorted(areas.items())},
-        "doors": len(scene.doorways) - wide - zones,
-        "wide_openings": wide,
-        "zone_boundaries": zones,
+        "doors": kinds[DOOR],
+        "wide_openings": kinds[WIDE_OPENING],
+        "zone_boundaries": kinds[ZONE_BOUNDARY],
         "areas": len(set(scene.node_area.tolist())),
         "openings_on_path": crossed,
         "objects": len(scene.objects),

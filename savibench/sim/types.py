@@ -61,6 +61,11 @@ class Room:
         return x0 <= x <= x1 and y0 <= y <= y1
 
 
+def doorway_kinds(doorways: tuple[Doorway, ...] | list[Doorway]) -> dict[str, int]:
+    """How many doorways of each kind (:data:`DOOR`, :data:`WIDE_OPENING`, :data:`ZONE_BOUNDARY`) a home has."""
+    return {kind: sum(d.kind == kind for d in doorways) for kind in (DOOR, WIDE_OPENING, ZONE_BOUNDARY)}
+
+
 def open_areas(num_rooms: int, doorways: tuple[Doorway, ...] | list[Doorway]) -> np.ndarray:
     """(num_rooms,) the open area of each room: rooms joined by zone boundaries share one (the smallest
     room id among them); a room behind doors and wide openings only is an area of its own."""
