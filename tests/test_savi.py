@@ -166,7 +166,8 @@ def test_reading_the_memory_in_length_groups_equals_attending_over_every_slot():
     padding = ~valid.flatten(0, 1)
     encoded = policy.transformer.encoder(fused, src_key_padding_mask=padding)
     reference = policy.transformer.decoder(fused[:, -1:], encoded, memory_key_padding_mask=padding)[:, 0]
-    grouped = everything(windows, valid.sum(-1), inputs["pose"], None).flatten(0, 1)
+    joined = torch.cat([projected["memory"], policy._project(policy.elements(inputs)).transpose(0, 1)], dim=1)
+    grouped = everything(joined, valid.sum(-1), inputs["pose"], None).flatten(0, 1)
     assert len(valid.sum(-1).unique()) > 8  # windows of many lengths, in several groups
     torch.testing.assert_close(grouped, reference, atol=1e-5, rtol=1e-5)
 

@@ -213,33 +213,40 @@ class SceneMemoryPolicy(ActorCritic):
         steps, num_envs = masks.shape
         elements = self.elements(inputs)
         memory = {"memory": state["memory"], "valid": state["valid"]}
-        _, _, next_memory = memory_windows(memory, elements, masks)
-        projected = {"memory": self._project(memory["memory"]), "valid": memory["valid"]}
-        windows, valid, _ = memory_windows(projected, self._project(elements), masks)
+        _, valid, next_memory = memory_windows(memory, elements, masks)
+        joined = torch.cat([self._project(memory["memory"]), self._project(elements).transpose(0, 1)], dim=1)
         query, query_state, aux = self.query(inputs, state, masks)
-        decoded = self.read_memory(windows, valid.sum(-1), inputs["pose"], query)
+        decoded = self.read_memory(joined, valid.sum(-1), inputs["pose"], query)
         return PolicyOutput(self.mask_stop(self.actor(decoded)), self.critic(decoded).squeeze(-1),
                             {**next_memory, **query_state}, aux)
 
-    def read_memory(self, windows: torch.Tensor, lengths: torch.Tensor, poses: torch.Tensor,
+    def read_memory(self, joined: torch.Tensor, lengths: torch.Tensor, poses: torch.Tensor,
                     query: torch.Tensor | None) -> torch.Tensor:
-        """Projected windows (T, N, M, d + 4) whose last ``lengths`` (T, N) slots are valid, poses (T, N, 4) and the
-        query (T, N, d) or None -> the decoder's output (T, N, d).
+        """The projected memory before a sequence followed by the sequence's own projected elements, ``joined``
+        (N, M + T, d + 4); the number of valid slots of each step's window, ``lengths`` (T, N); poses (T, N, 4)
+        and the query (T, N, d) or None -> the decoder's output (T, N, d). Step t's window is
+        ``joined[n, t + 1 : t + 1 + M]`` (:func:`~savibench.train.memory.memory_windows`).
 
         The valid slots of a window are always its last ones (the current episode's latest steps), so the
-        padding is cut away: windows are sorted by length into :data:`LENGTH_GROUPS` groups, each fused, encoded
-        and decoded over its own longest window only. Padded keys are masked anyway, so the result is the same
-        as over all M slots; early in training, when episodes are short, it costs a fraction."""
-        steps, num_envs, size = windows.shape[:3]
-        lengths = lengths.flatten()
+        padding is cut away: windows are sorted by length into :data:`LENGTH_GROUPS` groups, each gathered from
+        ``joined``, fused, encoded and decoded over its own longest window only. Padded keys are masked anyway,
+        so the result is the same as over all M slots; early in training, when episodes are short, it costs a
+        fraction. Gathering from ``joined`` rather than from the (T, N, M) windows keeps the backward pass's
+        scatter at the size of ``joined``."""
+        steps, num_envs = lengths.shape
+        span = joined.shape[1]
+        size = span - steps
+        flat, lengths = joined.flatten(0, 1), lengths.flatten()
         order = torch.argsort(lengths)
-        decoded = windows.new_empty(steps * num_envs, self.sizes.model)
+        decoded = joined.new_empty(steps * num_envs, self.sizes.model)
         for rows in order.tensor_split(min(LENGTH_GROUPS, max(1, len(order) // MIN_GROUP_ROWS))):
             if not len(rows):
                 continue
             kept = int(lengths[rows].max())
             t, n = rows // num_envs, rows % num_envs
-            fused = self.fuse(windows[t, n, size - kept:], poses[t, n])  # (rows, kept, d)
+            end = n * span + t + 1 + size  # one past the window's last slot, in ``flat``
+            slots = end[:, None] - kept + torch.arange(kept, device=rows.device)
+            fused = self.fuse(flat[slots], poses[t, n])  # (rows, kept, d)
             padding = torch.arange(kept, device=rows.device) < (kept - lengths[rows])[:, None]
             encoded = self.transformer.encoder(fused, src_key_padding_mask=padding)
             group_query = fused[:, -1:] if query is None else query[t, n].unsqueeze(1)
