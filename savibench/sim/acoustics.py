@@ -512,23 +512,24 @@ class SceneAcoustics:
         for row, (emitter, handover, gain) in enumerate(zip(emitters, handovers, gains, strict=True)):
             fade_from = emitter.pre_distance + handover - CROSSFADE_DISTANCE
             begin, end = np.searchsorted(_TRAVELLED, [fade_from, fade_from + CROSSFADE_DISTANCE])
-            ramp = np.ones(RIR_LENGTH - begin)
-            rising = (_TRAVELLED[begin:end] - fade_from) / CROSSFADE_DISTANCE
-            ramp[: end - begin] = np.sin(np.pi / 2 * rising) ** 2
             inside = _TRAVELLED[begin:] - emitter.pre_distance
-            spread = (inside / np.maximum(inside + emitter.pre_distance, MIN_DISTANCE)) ** 2
-            shapes[row, begin:] = gain * 4 * np.pi / room.volume * spread * ramp * (SPEED_OF_SOUND / SAMPLE_RATE)
+            shape = shapes[row, begin:]
+            np.divide(inside, np.maximum(inside + emitter.pre_distance, MIN_DISTANCE), out=shape, casting="same_kind")
+            np.square(shape, out=shape)
+            shape *= gain * 4 * np.pi / room.volume * (SPEED_OF_SOUND / SAMPLE_RATE)
+            shape[: end - begin] *= np.sin(np.pi / 2 * (_TRAVELLED[begin:end] - fade_from) / CROSSFADE_DISTANCE) ** 2
         pre = np.array([emitter.pre_distance for emitter in emitters])
         weights = np.exp(np.outer(rate, pre)).astype(np.float32) @ shapes
-        return np.sqrt(weights * _band_decay(rate))
+        weights *= _band_decay(rate)
+        return np.sqrt(weights, out=weights)
 
     def _tail(self, envelope: np.ndarray, key: tuple) -> np.ndarray:
         """(2, RIR_LENGTH) late reverberation: scene-fixed noise bands at an offset drawn from ``key``,
         each under its band's ``envelope`` row."""
         start = zlib.crc32(repr(key).encode()) % RIR_LENGTH
-        tail = np.zeros((2, RIR_LENGTH), dtype=np.float32)
+        tail, term = np.zeros((2, RIR_LENGTH), dtype=np.float32), np.empty((2, RIR_LENGTH), dtype=np.float32)
         for band, level in zip(self._band_noise[:, :, start : start + RIR_LENGTH], envelope, strict=True):
-            tail += band * level
+            tail += np.multiply(band, level, out=term)
         return tail
 
     def _opening_stream(self, opening: _Opening, receiver: np.ndarray, key: tuple) -> tuple[np.ndarray, np.ndarray]:
@@ -551,12 +552,14 @@ class SceneAcoustics:
         level = np.sqrt(share * opening.coupling * diffuse * rate * (SPEED_OF_SOUND / SAMPLE_RATE))
         # Amplitude exp(-k (d - r) / 2) from the room's table of exp(-k d / 2), silent before the onset.
         level *= np.exp(0.5 * rate * distance)
-        onset = np.sin(np.pi / 2 * np.clip((_TRAVELLED - distance - opening.delay_distance) / _STREAM_ONSET, 0, 1))
-        first = int(np.searchsorted(_TRAVELLED, distance + opening.delay_distance))
+        arrival = distance + opening.delay_distance
+        first, onset_end = np.searchsorted(_TRAVELLED, [arrival, arrival + _STREAM_ONSET])
         start = zlib.crc32(repr((key, door.id)).encode()) % RIR_LENGTH
         noise = self._band_noise[:, 0, start + first : start + RIR_LENGTH]
         pressure = np.zeros(RIR_LENGTH, dtype=np.float32)
-        pressure[first:] = (level.astype(np.float32) @ (noise * _band_decay(0.5 * rate)[:, first:])) * onset[first:]
+        pressure[first:] = level.astype(np.float32) @ (noise * _band_decay(0.5 * rate)[:, first:])
+        rising = (_TRAVELLED[first:onset_end] - distance - opening.delay_distance) / _STREAM_ONSET
+        pressure[first:onset_end] *= np.sin(np.pi / 2 * rising)
         return aim / max(distance, 1e-9), scipy.fft.rfft(pressure).astype(np.complex64)
 
     def _propagation(self, source: np.ndarray, source_room: int, path_key: tuple, node: int) -> tuple:
@@ -597,24 +600,22 @@ class SceneAcoustics:
             self._recent.move_to_end(key)
             return self._recent[key]
         arrivals, tail, streams = self._propagation(source, source_room, key[:-1], node)
-        response = np.zeros((2, RIR_LENGTH))
+        response = np.zeros((2, RIR_LENGTH), dtype=np.float32)
         if arrivals:
             columns = list(zip(*arrivals, strict=True))
             directions, delays, amplitude = (np.concatenate(column) for column in columns[:3])
             audible = delays < (RIR_LENGTH - EARLY_MARGIN) / SAMPLE_RATE
-            response += early_response(directions[audible], delays[audible], amplitude[audible], heading,
-                                       RIR_LENGTH)
+            response = early_response(directions[audible], delays[audible], amplitude[audible], heading, RIR_LENGTH)
             response += tail
         if streams:
-            spectra = sum(spectrum * direction_filters(direction, heading, RIR_LENGTH)
-                          for direction, spectrum in streams)
+            directions, spectra = (np.stack(column) for column in zip(*streams, strict=True))
+            spectra = (spectra[:, None] * direction_filters(directions, heading, RIR_LENGTH)).sum(axis=0)
             response += scipy.fft.irfft(spectra, n=RIR_LENGTH, axis=1)
-        result = response.astype(np.float32)
-        result.flags.writeable = False
-        self._recent[key] = result
+        response.flags.writeable = False
+        self._recent[key] = response
         if len(self._recent) > RIR_CACHE_SIZE:
             self._recent.popitem(last=False)
-        return result
+        return response
 
 
 _BY_SCENE: OrderedDict[str, SceneAcoustics] = OrderedDict()

@@ -22,7 +22,9 @@ Brown & Duda, "A structural model for binaural sound synthesis", IEEE Trans. Spe
 
 from __future__ import annotations
 
+import contextlib
 import functools
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,7 +45,6 @@ _PINNA_B = np.array([2.0, 4.0, 7.0, 11.0, 13.0])
 _PINNA_D = np.array([1.0, 0.5, 0.5, 0.5, 0.5])
 _PINNA_RATE = 44100.0  # Hz, the sample rate of the table's delays
 _TAPER_HZ = (7000.0, 8000.0)  # raised-cosine roll-off to Nyquist, so fractional delays ring briefly
-_FILTER_GRID = 512  # samples of the grid the filters of a steady direction are evaluated on
 EARLY_MARGIN = 64  # samples of the early FFT grid kept free around the arrivals
 
 
@@ -109,33 +110,58 @@ def _frequency_grid(size: int) -> _FrequencyGrid:
 
 
 def _unit_phasors(cycles: np.ndarray, steps: np.ndarray) -> np.ndarray:
-    """exp(-2 pi j cycles steps) as complex64 (n, len(steps)), the phase reduced in float64 first."""
-    phase = (2 * np.pi * np.mod(np.outer(cycles, steps), 1.0)).astype(np.float32)
+    """exp(-2 pi j cycles steps) as complex64 (..., len(steps)), the phase reduced in float64 first."""
+    turns = np.multiply.outer(cycles, steps)
+    turns -= np.floor(turns)  # exactly np.mod(turns, 1.0), several times faster
+    phase = (2 * np.pi * turns).astype(np.float32)
     phasors = np.empty(phase.shape, dtype=np.complex64)
     np.cos(phase, out=phasors.real)
-    np.negative(np.sin(phase), out=phasors.imag)
+    np.sin(phase, out=phasors.imag)
+    np.negative(phasors.imag, out=phasors.imag)
     return phasors
 
 
 @functools.cache
-def _blas() -> threadpoolctl.ThreadpoolController:
-    return threadpoolctl.ThreadpoolController()
+def _blas_libraries() -> tuple:
+    return tuple(threadpoolctl.ThreadpoolController().select(user_api="blas").lib_controllers)
 
 
-def _ear_spectrum(grid: _FrequencyGrid, delays: np.ndarray, amplitude: np.ndarray,
-                  alpha: np.ndarray) -> np.ndarray:
-    """One ear's spectrum on ``grid``: every arrival an exact fractional delay through the head shadow.
+@contextlib.contextmanager
+def _single_threaded_blas() -> Iterator[None]:
+    """BLAS on one thread inside: products this small only lose to thread contention.
+
+    Sets the loaded BLAS libraries' thread counts directly (threadpoolctl's ``limit`` looks every
+    library up afresh, which costs more than the products it guards).
+    """
+    previous = [library.num_threads for library in _blas_libraries()]
+    for library, threads in zip(_blas_libraries(), previous, strict=True):
+        if threads != 1:
+            library.set_num_threads(1)
+    try:
+        yield
+    finally:
+        for library, threads in zip(_blas_libraries(), previous, strict=True):
+            if threads != 1:
+                library.set_num_threads(threads)
+
+
+def _ear_spectra(grid: _FrequencyGrid, delays: np.ndarray, amplitude: np.ndarray,
+                 alpha: np.ndarray) -> np.ndarray:
+    """Spectra (ears, bins) on ``grid``: in each row every arrival an exact fractional delay through the
+    head shadow. ``delays`` and ``alpha`` are (ears, n), ``amplitude`` (n,) or (ears, n).
 
     The shadow H = (1 + j alpha w / 2 w0) / (1 + j w / 2 w0) splits into a sum weighted by the
-    amplitudes and one weighted by amplitude * alpha, both from one matrix product.
+    amplitudes and one weighted by amplitude * alpha, both from one matrix product per row.
     """
     cycles = delays * (SAMPLE_RATE / grid.size)
-    high = _unit_phasors(cycles, np.arange(grid.high_steps) * grid.low_steps)
-    low = _unit_phasors(cycles, np.arange(grid.low_steps))
-    weights = np.stack([amplitude, amplitude * alpha]).astype(np.float32)
-    weighted_high = (weights[:, :, None] * high[None]).transpose(0, 2, 1).reshape(-1, len(delays))
-    with _blas().limit(limits=1, user_api="blas"):  # products this small only lose to thread contention
-        plain, shaded = (weighted_high @ low).reshape(2, -1)[:, : len(grid.pole)]
+    high = _unit_phasors(cycles, np.arange(grid.high_steps) * grid.low_steps)  # (ears, n, high)
+    low = _unit_phasors(cycles, np.arange(grid.low_steps))  # (ears, n, low)
+    amplitude = np.broadcast_to(amplitude, delays.shape)
+    weights = np.stack([amplitude, amplitude * alpha], axis=1).astype(np.float32)  # (ears, 2, n)
+    weighted_high = (weights[..., None] * high[:, None]).transpose(0, 1, 3, 2).reshape(len(delays), -1, delays.shape[1])
+    with _single_threaded_blas():
+        products = weighted_high @ low  # (ears, 2 * high, low)
+    plain, shaded = products.reshape(len(delays), 2, -1)[:, :, : len(grid.pole)].transpose(1, 0, 2)
     return grid.pole * (plain + grid.zero * shaded)
 
 
@@ -149,6 +175,10 @@ def _with_pinna_echoes(directions: np.ndarray, delays: np.ndarray, amplitude: np
             np.concatenate([amplitude, (amplitude[strongest, None] * rho).ravel()]))
 
 
+_EARS = np.array([-1.0, 1.0])  # ear axes, left then right
+_ITD_SHARE = np.array([0.5, -0.5])  # share of the ITD each ear's arrival is delayed by
+
+
 def early_response(directions: np.ndarray, delays: np.ndarray, amplitude: np.ndarray,
                    heading: int, length: int) -> np.ndarray:
     """(2, length) binaural sum of discrete arrivals at the head facing ``heading``, left ear first.
@@ -158,7 +188,7 @@ def early_response(directions: np.ndarray, delays: np.ndarray, amplitude: np.nda
     gets its ITD, head shadow per ear and, for the strongest, the pinna echoes, on the shortest FFT grid
     holding them.
     """
-    response = np.zeros((2, length))
+    response = np.zeros((2, length), dtype=np.float32)
     if len(delays) == 0:
         return response
     directions, delays, amplitude = _with_pinna_echoes(directions, delays, amplitude, heading)
@@ -167,33 +197,25 @@ def early_response(directions: np.ndarray, delays: np.ndarray, amplitude: np.nda
     span = delays.max() * SAMPLE_RATE - start + 2 * EARLY_MARGIN
     size = min(1 << int(np.ceil(np.log2(max(span, 1024)))), length)
     start = min(start, length - size)
-    grid, spectra = _frequency_grid(size), []
-    for ear_axis, shift in ((-1.0, 0.5), (1.0, -0.5)):  # left, right
-        spectra.append(_ear_spectrum(grid, delays + shift * angles.itd - start / SAMPLE_RATE, amplitude,
-                                     angles.shadow_alpha(ear_axis)))
-    response[:, start : start + size] = scipy.fft.irfft(np.stack(spectra), n=size, axis=1)
+    ear_delays = delays + np.multiply.outer(_ITD_SHARE, angles.itd) - start / SAMPLE_RATE
+    alpha = angles.shadow_alpha(_EARS[:, None])
+    spectra = _ear_spectra(_frequency_grid(size), ear_delays, amplitude, alpha)
+    response[:, start : start + size] = scipy.fft.irfft(spectra, n=size, axis=1)
     return response
 
 
-def direction_filters(direction: np.ndarray, heading: int, size: int) -> np.ndarray:
-    """(2, size // 2 + 1) complex64 spectra of the two ears for sound from one unit ``direction``.
+def direction_filters(directions: np.ndarray, heading: int, size: int) -> np.ndarray:
+    """(m, 2, size // 2 + 1) complex64 spectra of the two ears for sound from each of ``directions`` (m, 3).
 
     The same ITD, shadow and pinna as :func:`early_response`, on the rfft grid of ``size`` samples: the
-    filter a stream from that direction (e.g. the reverberation radiated by an opening) goes through.
-    The filters are smooth in frequency (their responses last under 2 ms), so they are evaluated on a
-    31.25 Hz grid and interpolated exactly through their 32 ms impulse responses.
+    filter a stream from that direction (e.g. the reverberation radiated by an opening) goes through,
+    evaluated on that grid as the sound and its pinna echoes, six arrivals per ear.
     """
-    angles = head_angles(np.asarray(direction, dtype=float)[None], heading)
-    grid = _frequency_grid(_FILTER_GRID)
-    omega = 2 * np.pi * np.fft.rfftfreq(_FILTER_GRID, 1 / SAMPLE_RATE)
+    angles = head_angles(np.asarray(directions, dtype=float).reshape(-1, 3), heading)
     echo_delays, rho = angles.pinna_echoes()
-    pinna = 1.0 + (rho * np.exp(-1j * omega[:, None] * echo_delays[0])).sum(axis=1)
-    coarse = np.stack([grid.pole * (1 + angles.shadow_alpha(ear_axis)[0] * grid.zero) * pinna
-                       * np.exp(-1j * omega * shift * angles.itd[0]) for ear_axis, shift in ((-1.0, 0.5), (1.0, -0.5))])
-    # Band-limited interpolation: the short impulse responses, zero-padded around time 0 (the leading
-    # ear's negative delay stays at the circular end), transformed on the fine grid.
-    taps = scipy.fft.irfft(coarse, n=_FILTER_GRID, axis=1).astype(np.float32)
-    padded = np.zeros((2, size), dtype=np.float32)
-    half = _FILTER_GRID // 2
-    padded[:, :half], padded[:, size - half :] = taps[:, :half], taps[:, half:]
-    return scipy.fft.rfft(padded, axis=1).astype(np.complex64)
+    arrivals = np.column_stack([np.zeros(len(echo_delays)), echo_delays])  # (m, 6): the sound, then its echoes
+    ear_delays = arrivals[:, None, :] + np.multiply.outer(angles.itd, _ITD_SHARE)[:, :, None]  # (m, 2, 6)
+    alpha = np.repeat(angles.shadow_alpha(_EARS[:, None]).T[:, :, None], arrivals.shape[1], axis=2)
+    spectra = _ear_spectra(_frequency_grid(size), ear_delays.reshape(-1, arrivals.shape[1]), np.r_[1.0, rho],
+                           alpha.reshape(-1, arrivals.shape[1]))
+    return spectra.reshape(len(arrivals), 2, -1)
