@@ -93,7 +93,7 @@ def run_env_bench(num_envs: int = 64, sounding_steps: int = 640, episodes: int =
 
 
 _STAGES = {  # (module path suffix, function) whose cumulative time is a stage of the sounding step
-    "acoustics": ("envs/runtime.py", "rir"),
+    "acoustics": ("envs/runtime.py", "rirs"),
     "received": ("sim/audio.py", "received"),
     "spectrogram": ("sim/audio.py", "spectrogram"),
 }

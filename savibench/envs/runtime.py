@@ -99,7 +99,7 @@ class TaskRuntime:
         self.scenes: dict[str, Scene] = {}
         self._navigation_scenes: dict[str, Scene] = {}
         self._acoustics: dict[str, SceneAcoustics] = {}
-        self.audio = AudioRenderer(rir_for=self.rir)
+        self.audio = AudioRenderer(rir_for=self.rir, rirs_for=self.rirs)
 
     @property
     def bank(self) -> SoundBank:
@@ -173,9 +173,20 @@ class TaskRuntime:
 
         An attacker's key carries its gain as a fifth element, which scales the RIR.
         """
-        scene_id, source, node, heading, *gain = key
-        rir = self.acoustics(scene_id).rir(source, node, heading)
-        return rir * gain[0] if gain else rir
+        return self.rirs([key])[0]
+
+    def rirs(self, keys) -> list:
+        """:meth:`rir` for each of ``keys``, those of one scene rendered together."""
+        by_scene: dict[str, list[int]] = {}
+        for index, key in enumerate(keys):
+            by_scene.setdefault(key[0], []).append(index)
+        rirs: list = [None] * len(keys)
+        for scene_id, indices in by_scene.items():
+            requests = [keys[index][1:4] for index in indices]
+            for index, rir in zip(indices, self.acoustics(scene_id).rirs(requests), strict=True):
+                gain = keys[index][4:]
+                rirs[index] = rir * gain[0] if gain else rir
+        return rirs
 
     def acoustics(self, scene_id: str) -> SceneAcoustics:
         """The acoustic precomputation of a scene, loaded (or built and cached) once per runtime.

@@ -57,7 +57,7 @@ import hashlib
 import json
 import zlib
 from collections import OrderedDict
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -70,7 +70,7 @@ from scipy.sparse.csgraph import shortest_path
 
 from savibench.errors import SavibenchError
 from savibench.sim.cache import cache_dir, load_entry, save_entry
-from savibench.sim.head import EARLY_MARGIN, SAMPLE_RATE, SPEED_OF_SOUND, direction_filters, early_response
+from savibench.sim.head import EARLY_MARGIN, SAMPLE_RATE, SPEED_OF_SOUND, direction_filters, early_responses
 from savibench.sim.materials import (
     MID_BANDS,
     SOFT_FURNITURE,
@@ -594,28 +594,61 @@ class SceneAcoustics:
         ``source_xyz`` is the emitting point in metres (rounded to 1 mm); the ears are ``EAR_HEIGHT``
         above ``node``, facing ``heading`` (0 +x, 1 +y, 2 -x, 3 -y).
         """
-        source, source_room, node, heading = self._checked(source_xyz, node, heading)
-        key = (*np.round(source * 1000).astype(int).tolist(), node, heading)
-        if key in self._recent:
-            self._recent.move_to_end(key)
-            return self._recent[key]
-        arrivals, tail, streams = self._propagation(source, source_room, key[:-1], node)
-        response = np.zeros((2, RIR_LENGTH), dtype=np.float32)
-        if arrivals:
-            columns = list(zip(*arrivals, strict=True))
-            directions, delays, amplitude = (np.concatenate(column) for column in columns[:3])
-            audible = delays < (RIR_LENGTH - EARLY_MARGIN) / SAMPLE_RATE
-            response = early_response(directions[audible], delays[audible], amplitude[audible], heading, RIR_LENGTH)
-            response += tail
-        if streams:
-            directions, spectra = (np.stack(column) for column in zip(*streams, strict=True))
-            spectra = (spectra[:, None] * direction_filters(directions, heading, RIR_LENGTH)).sum(axis=0)
-            response += scipy.fft.irfft(spectra, n=RIR_LENGTH, axis=1)
-        response.flags.writeable = False
-        self._recent[key] = response
-        if len(self._recent) > RIR_CACHE_SIZE:
-            self._recent.popitem(last=False)
-        return response
+        return self.rirs([(source_xyz, node, heading)])[0]
+
+    def rirs(self, requests: Sequence[tuple[object, int, int]]) -> list[np.ndarray]:
+        """:meth:`rir` for each (source_xyz, node, heading) of ``requests``; those not cached are rendered
+        together, the binaural part of all of them in a few array operations."""
+        keyed = []
+        for source_xyz, node, heading in requests:
+            source, source_room, node, heading = self._checked(source_xyz, node, heading)
+            keyed.append(((*np.round(source * 1000).astype(int).tolist(), node, heading), source, source_room))
+        found: dict[tuple, np.ndarray | None] = {}
+        missing = []
+        for key, source, source_room in keyed:
+            if key in found:
+                continue
+            found[key] = self._recent.get(key)
+            if found[key] is None:
+                missing.append((key, source, source_room))
+            else:
+                self._recent.move_to_end(key)
+        for (key, _, _), response in zip(missing, self._render(missing), strict=True):
+            found[key] = self._recent[key] = response
+            if len(self._recent) > RIR_CACHE_SIZE:
+                self._recent.popitem(last=False)
+        return [found[key] for key, _, _ in keyed]
+
+    def _render(self, missing: list[tuple[tuple, np.ndarray, int]]) -> list[np.ndarray]:
+        """Read-only RIRs for (key, source, source room) items: the early arrivals and the openings' streams
+        through the head of every item at once, plus each item's diffuse tail."""
+        paths = [self._propagation(source, source_room, key[:-1], key[-2]) for key, source, source_room in missing]
+        headings = np.array([key[-1] for key, _, _ in missing], dtype=int)
+        responses = early_responses([self._audible(arrivals) for arrivals, _, _ in paths], headings, RIR_LENGTH)
+        for response, (arrivals, tail, _) in zip(responses, paths, strict=True):
+            if arrivals:
+                response += tail
+        owners = np.array([item for item, (_, _, streams) in enumerate(paths) for _ in streams], dtype=int)
+        if len(owners):
+            directions, spectra = (np.stack(column) for column in zip(*(s for p in paths for s in p[2]), strict=True))
+            filtered = spectra[:, None] * direction_filters(directions, headings[owners], RIR_LENGTH)
+            heard, firsts = np.unique(owners, return_index=True)
+            sums = np.add.reduceat(filtered, firsts, axis=0)
+            responses[heard] += scipy.fft.irfft(sums, n=RIR_LENGTH, axis=-1)
+        rendered = [response.copy() for response in responses]  # own memory: the LRU keeps them one by one
+        for response in rendered:
+            response.flags.writeable = False
+        return rendered
+
+    @staticmethod
+    def _audible(arrivals: list[tuple]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The early arrivals of all emitters (directions, delays, amplitudes) that end inside the RIR."""
+        if not arrivals:
+            return np.zeros((0, 3)), np.zeros(0), np.zeros(0)
+        columns = list(zip(*arrivals, strict=True))
+        directions, delays, amplitude = (np.concatenate(column) for column in columns[:3])
+        audible = delays < (RIR_LENGTH - EARLY_MARGIN) / SAMPLE_RATE
+        return directions[audible], delays[audible], amplitude[audible]
 
 
 _BY_SCENE: OrderedDict[str, SceneAcoustics] = OrderedDict()

@@ -55,6 +55,7 @@ _N_BINS = N_FFT // 2 + 1  # 257
 _TIME_BLOCKS = -(-_N_FRAMES // POOL)  # 26
 _FREQUENCY_BLOCKS = -(-_N_BINS // POOL)  # 65
 _CHUNK_EARS = 4
+_FFT_ROWS = 16  # rows of 32768 samples (2 MB) transformed at a time: batches this small stay in cache
 # RIR spectra cached per env of a batch: room for the four headings of an agent's node and of the
 # two nodes before it, to which an agent turning in place or stepping back returns.
 RIR_SPECTRA_PER_ENV = 12
@@ -82,9 +83,14 @@ def _fft_threads(workers: int) -> Iterator[object]:
 
 
 def _rfft(signal: np.ndarray, workers: int) -> np.ndarray:
-    """Real FFT along the last axis of a writable float32 array: complex64."""
+    """Real FFT along the last axis of a writable float32 array: complex64, :data:`_FFT_ROWS` rows at a time."""
+    spectrum = np.empty((*signal.shape[:-1], signal.shape[-1] // 2 + 1), dtype=np.complex64)
+    rows, spectrum_rows = signal.reshape(-1, signal.shape[-1]), spectrum.reshape(-1, spectrum.shape[-1])
     with _fft_threads(workers) as torch:
-        return torch.fft.rfft(torch.from_numpy(signal), dim=-1).numpy()
+        for first in range(0, rows.shape[0], _FFT_ROWS):
+            chunk = slice(first, first + _FFT_ROWS)
+            torch.fft.rfft(torch.from_numpy(rows[chunk]), dim=-1, out=torch.from_numpy(spectrum_rows[chunk]))
+    return spectrum
 
 
 def _irfft(spectrum: np.ndarray, size: int, workers: int) -> np.ndarray:
@@ -221,11 +227,21 @@ class _RirPadding:
 def _convolve(
     segment_spectra: Sequence[np.ndarray], rir_spectra: Sequence[np.ndarray], size: int, workers: int
 ) -> np.ndarray:
-    """Each segment through its binaural RIR, keeping the last window's samples: (n, 2, 16000)."""
-    product = np.empty((len(rir_spectra), 2, size // 2 + 1), dtype=np.complex64)
-    for row, segment_spectrum, rir_spectrum in zip(product, segment_spectra, rir_spectra, strict=True):
-        np.multiply(segment_spectrum, rir_spectrum, out=row)  # one segment FFT serves both ears
-    return _irfft(product, size, workers)[..., size - WINDOW_SAMPLES :]
+    """Each segment through its binaural RIR, keeping the last window's samples: (n, 2, 16000).
+
+    A few items at a time, so that their products stay in cache for the inverse FFT.
+    """
+    received = np.empty((len(rir_spectra), 2, WINDOW_SAMPLES), dtype=np.float32)
+    chunk = _FFT_ROWS // 2
+    product = np.empty((min(len(rir_spectra), chunk), 2, size // 2 + 1), dtype=np.complex64)
+    for first in range(0, len(rir_spectra), chunk):
+        count = min(chunk, len(rir_spectra) - first)
+        items = zip(product[:count], segment_spectra[first : first + count], rir_spectra[first : first + count],
+                    strict=True)
+        for row, segment_spectrum, rir_spectrum in items:
+            np.multiply(segment_spectrum, rir_spectrum, out=row)  # one segment FFT serves both ears
+        received[first : first + count] = _irfft(product[:count], size, workers)[..., size - WINDOW_SAMPLES :]
+    return received
 
 
 def _checked_clip(name: str, clip: np.ndarray) -> np.ndarray:
@@ -311,7 +327,9 @@ class AudioRenderer:
     """Batched received audio and spectrograms for many envs, with FFT caches.
 
     Clips are registered once with :meth:`add_clip`. ``rir_for(key)`` returns the binaural RIR
-    (2, L) for a cache key (e.g. scene, source, receiver node, heading); the renderer keeps the
+    (2, L) for a cache key (e.g. scene, source, receiver node, heading), and ``rirs_for(keys)``, when
+    given, those of a list of keys at once (the RIRs a batch misses are then asked for in one call,
+    which lets the acoustics render them together); the renderer keeps the
     FFTs of the last ``rir_cache_size`` RIRs (plus ``RIR_SPECTRA_PER_ENV`` per env of the batch
     announced with :meth:`make_room_for`) and of the last ``segment_cache_size`` clip segments. At
     FFT size 32768 (a 1-s RIR) an RIR spectrum takes 262 kB and a segment spectrum 131 kB, so the
@@ -332,8 +350,10 @@ class AudioRenderer:
         rir_cache_size: int = 256,
         segment_cache_size: int = 512,
         workers: int = 1,
+        rirs_for: Callable[[list[Hashable]], Sequence[np.ndarray]] | None = None,
     ) -> None:
         self._rir_for = rir_for
+        self._rirs_for = rirs_for
         self._rir_cache_size = rir_cache_size
         self._rir_spectra = _LRU(rir_cache_size)
         self._rir_padding = _RirPadding()
@@ -428,7 +448,8 @@ class AudioRenderer:
         """RIR spectra for ``keys``, computing the missing ones batched by FFT size into ``new``."""
         found = {key: self._rir_spectra.get(key) for key in dict.fromkeys(keys)}
         missing = [key for key, spectrum in found.items() if spectrum is None]
-        rirs = {key: _checked_rir(f"rir_for({key!r})", self._rir_for(key)) for key in missing}
+        computed = self._rirs_for(missing) if self._rirs_for else [self._rir_for(key) for key in missing]
+        rirs = {key: _checked_rir(f"rir_for({key!r})", rir) for key, rir in zip(missing, computed, strict=True)}
         sizes = {key: fft_size(rir.shape[1]) for key, rir in rirs.items()}
         for size in set(sizes.values()):
             group = [key for key in missing if sizes[key] == size]

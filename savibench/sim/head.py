@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,13 +73,14 @@ class HeadAngles:
         return (_PINNA_A * spread + _PINNA_B) / _PINNA_RATE, _PINNA_RHO
 
 
-def head_angles(directions: np.ndarray, heading: int) -> HeadAngles:
-    """Angles of unit ``directions`` (n, 3) from the head towards each arrival, for a head facing ``heading``."""
+def head_angles(directions: np.ndarray, heading: int | np.ndarray) -> HeadAngles:
+    """Angles of unit ``directions`` (n, 3) from the head towards each arrival, for a head facing ``heading``
+    (one for all, or one per direction)."""
     facing = HEADING_VECTORS[heading]
-    right = np.array([facing[1], -facing[0], 0.0])
-    lateral = np.clip(directions @ right, -1.0, 1.0)
-    azimuth = np.degrees(np.arctan2(lateral, directions @ facing))
-    elevation = np.degrees(np.arcsin(np.clip(directions[:, 2], -1.0, 1.0)))
+    right = facing[..., [1, 0, 2]] * np.array([1.0, -1.0, 0.0])
+    lateral = np.clip((directions * right).sum(axis=-1), -1.0, 1.0)
+    azimuth = np.degrees(np.arctan2(lateral, (directions * facing).sum(axis=-1)))
+    elevation = np.degrees(np.arcsin(np.clip(directions[..., 2], -1.0, 1.0)))
     return HeadAngles(lateral, azimuth, elevation)
 
 
@@ -165,49 +166,85 @@ def _ear_spectra(grid: _FrequencyGrid, delays: np.ndarray, amplitude: np.ndarray
     return grid.pole * (plain + grid.zero * shaded)
 
 
-def _with_pinna_echoes(directions: np.ndarray, delays: np.ndarray, amplitude: np.ndarray,
-                       heading: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The arrivals plus the pinna echoes of the :data:`PINNA_ARRIVALS` strongest, as more arrivals."""
-    strongest = np.argsort(-np.abs(amplitude), kind="stable")[:PINNA_ARRIVALS]
-    echo_delays, rho = head_angles(directions[strongest], heading).pinna_echoes()
-    return (np.concatenate([directions, np.repeat(directions[strongest], len(rho), axis=0)]),
-            np.concatenate([delays, (delays[strongest, None] + echo_delays).ravel()]),
-            np.concatenate([amplitude, (amplitude[strongest, None] * rho).ravel()]))
-
-
 _EARS = np.array([-1.0, 1.0])  # ear axes, left then right
 _ITD_SHARE = np.array([0.5, -0.5])  # share of the ITD each ear's arrival is delayed by
 
 
-def early_response(directions: np.ndarray, delays: np.ndarray, amplitude: np.ndarray,
-                   heading: int, length: int) -> np.ndarray:
-    """(2, length) binaural sum of discrete arrivals at the head facing ``heading``, left ear first.
+@dataclass(frozen=True)
+class _ArrivalTable:
+    """Several responses' arrivals, each its own row of padded (k, width) arrays (amplitude 0 in the padding):
+    an item's arrivals first, then the pinna echoes of its :data:`PINNA_ARRIVALS` strongest, loudest first."""
 
-    ``directions`` (n, 3) are unit vectors from the head towards each arrival, ``delays`` (n,) seconds
-    below ``length / SAMPLE_RATE`` (less the echoes' 0.4 ms), ``amplitude`` (n,) pressures. Each arrival
-    gets its ITD, head shadow per ear and, for the strongest, the pinna echoes, on the shortest FFT grid
-    holding them.
+    directions: np.ndarray  # (k, width, 3) unit vectors from the head
+    delays: np.ndarray  # (k, width) s
+    amplitude: np.ndarray  # (k, width)
+    first_delay: np.ndarray  # (k,) s, the earliest arrival of each row
+    widths: np.ndarray  # (k,) arrivals and echoes in each row
+
+    @classmethod
+    def of(cls, arrivals: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], headings: np.ndarray) -> _ArrivalTable:
+        counts = np.array([len(item[1]) for item in arrivals])
+        owner = np.repeat(np.arange(len(arrivals)), counts)
+        directions, delays, amplitude = (np.concatenate(column) for column in zip(*arrivals, strict=True))
+        starts = np.cumsum(counts) - counts
+        by_loudness = np.lexsort((-np.abs(amplitude), owner))  # per item, loudest first; ties in order
+        rank = np.arange(len(owner)) - starts[owner[by_loudness]]
+        strongest, rank = by_loudness[rank < PINNA_ARRIVALS], rank[rank < PINNA_ARRIVALS]
+        echo_delays, rho = head_angles(directions[strongest], headings[owner[strongest]]).pinna_echoes()
+        echo_owner = np.repeat(owner[strongest], len(rho))
+        rows = np.concatenate([owner, echo_owner])
+        echo_columns = (counts[owner[strongest]] + len(rho) * rank)[:, None] + np.arange(len(rho))
+        columns = np.concatenate([np.arange(len(owner)) - starts[owner], echo_columns.ravel()])
+        widths = counts + len(rho) * np.minimum(counts, PINNA_ARRIVALS)
+        table = cls(np.zeros((len(arrivals), widths.max(), 3)), np.zeros((len(arrivals), widths.max())),
+                    np.zeros((len(arrivals), widths.max())), np.minimum.reduceat(delays, starts), widths)
+        echo_directions = np.repeat(directions[strongest], len(rho), axis=0)
+        table.directions[rows, columns] = np.concatenate([directions, echo_directions])
+        table.delays[rows, columns] = np.concatenate([delays, (delays[strongest, None] + echo_delays).ravel()])
+        table.amplitude[rows, columns] = np.concatenate([amplitude, (amplitude[strongest, None] * rho).ravel()])
+        return table
+
+
+def early_responses(arrivals: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], headings: Sequence[int],
+                    length: int) -> np.ndarray:
+    """(k, 2, length) float32 binaural sums of discrete arrivals, left ear first: one per item of ``arrivals``,
+    at a head facing that item's heading.
+
+    An item is (directions, delays, amplitude): unit vectors (n, 3) from the head towards each arrival, delays
+    (n,) in seconds below ``length / SAMPLE_RATE`` (less the echoes' 0.4 ms) and pressures (n,). Each arrival
+    gets its ITD, head shadow per ear and, for the strongest of its item, the pinna echoes, on the shortest
+    FFT grid holding the item; the items on one grid are rendered together.
     """
-    response = np.zeros((2, length), dtype=np.float32)
-    if len(delays) == 0:
-        return response
-    directions, delays, amplitude = _with_pinna_echoes(directions, delays, amplitude, heading)
-    angles = head_angles(directions, heading)
-    start = max(int(delays.min() * SAMPLE_RATE) - EARLY_MARGIN, 0)
-    span = delays.max() * SAMPLE_RATE - start + 2 * EARLY_MARGIN
-    size = min(1 << int(np.ceil(np.log2(max(span, 1024)))), length)
-    start = min(start, length - size)
-    ear_delays = delays + np.multiply.outer(_ITD_SHARE, angles.itd) - start / SAMPLE_RATE
-    alpha = angles.shadow_alpha(_EARS[:, None])
-    spectra = _ear_spectra(_frequency_grid(size), ear_delays, amplitude, alpha)
-    response[:, start : start + size] = scipy.fft.irfft(spectra, n=size, axis=1)
-    return response
+    responses = np.zeros((len(arrivals), 2, length), dtype=np.float32)
+    heard = np.flatnonzero([len(item[1]) > 0 for item in arrivals])
+    if len(heard) == 0:
+        return responses
+    table = _ArrivalTable.of([arrivals[i] for i in heard], np.asarray(headings)[heard])
+    angles = head_angles(table.directions, np.asarray(headings)[heard, None])
+    starts = np.maximum((table.first_delay * SAMPLE_RATE).astype(int) - EARLY_MARGIN, 0)
+    spans = table.delays.max(axis=1) * SAMPLE_RATE - starts + 2 * EARLY_MARGIN
+    sizes = np.minimum(np.left_shift(1, np.ceil(np.log2(np.maximum(spans, 1024))).astype(int)), length)
+    starts = np.minimum(starts, length - sizes)
+    alpha = angles.shadow_alpha(_EARS[:, None, None]).transpose(1, 0, 2)  # (k, ear, width)
+    for size in np.unique(sizes):
+        rows = np.flatnonzero(sizes == size)
+        width = table.widths[rows].max()
+        ear_delays = (table.delays[rows, None, :width] + _ITD_SHARE[:, None] * angles.itd[rows, None, :width]
+                      - starts[rows, None, None] / SAMPLE_RATE)
+        amplitude = np.repeat(table.amplitude[rows, :width], 2, axis=0)
+        spectra = _ear_spectra(_frequency_grid(size), ear_delays.reshape(-1, width), amplitude,
+                               alpha[rows, :, :width].reshape(-1, width))
+        waves = scipy.fft.irfft(spectra, n=size, axis=1).reshape(len(rows), 2, size)
+        for row, wave in zip(rows, waves, strict=True):
+            responses[heard[row], :, starts[row] : starts[row] + size] = wave
+    return responses
 
 
-def direction_filters(directions: np.ndarray, heading: int, size: int) -> np.ndarray:
-    """(m, 2, size // 2 + 1) complex64 spectra of the two ears for sound from each of ``directions`` (m, 3).
+def direction_filters(directions: np.ndarray, heading: int | np.ndarray, size: int) -> np.ndarray:
+    """(m, 2, size // 2 + 1) complex64 spectra of the two ears for sound from each of ``directions`` (m, 3),
+    at a head facing ``heading`` (one for all, or one per direction).
 
-    The same ITD, shadow and pinna as :func:`early_response`, on the rfft grid of ``size`` samples: the
+    The same ITD, shadow and pinna as :func:`early_responses`, on the rfft grid of ``size`` samples: the
     filter a stream from that direction (e.g. the reverberation radiated by an opening) goes through,
     evaluated on that grid as the sound and its pinna echoes, six arrivals per ear.
     """
