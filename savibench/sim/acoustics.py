@@ -632,8 +632,11 @@ class SceneAcoustics:
         if len(owners):
             directions, spectra = (np.stack(column) for column in zip(*(s for p in paths for s in p[2]), strict=True))
             filtered = spectra[:, None] * direction_filters(directions, headings[owners], RIR_LENGTH)
-            heard, firsts = np.unique(owners, return_index=True)
-            sums = np.add.reduceat(filtered, firsts, axis=0)
+            heard, firsts, counts = np.unique(owners, return_index=True, return_counts=True)
+            sums = filtered[firsts]
+            for rank in range(1, counts.max()):  # each RIR's further streams, added in order
+                more = counts > rank
+                sums[more] += filtered[firsts[more] + rank]
             responses[heard] += scipy.fft.irfft(sums, n=RIR_LENGTH, axis=-1)
         rendered = [response.copy() for response in responses]  # own memory: the LRU keeps them one by one
         for response in rendered:

@@ -46,6 +46,7 @@ _PINNA_D = np.array([1.0, 0.5, 0.5, 0.5, 0.5])
 _PINNA_RATE = 44100.0  # Hz, the sample rate of the table's delays
 _TAPER_HZ = (7000.0, 8000.0)  # raised-cosine roll-off to Nyquist, so fractional delays ring briefly
 EARLY_MARGIN = 64  # samples of the early FFT grid kept free around the arrivals
+_ITEMS_TOGETHER = 8  # responses rendered in one product (their arrivals padded to the longest)
 
 
 @dataclass(frozen=True)
@@ -146,24 +147,28 @@ def _single_threaded_blas() -> Iterator[None]:
                 library.set_num_threads(threads)
 
 
+def _delay_sums(grid: _FrequencyGrid, delays: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(r, w, bins) complex64 on ``grid``: per row of ``delays`` (r, n) in seconds, the ``w`` sums over its
+    arrivals of exact fractional delays weighted by ``weights`` (r, w, n), one matrix product per row."""
+    cycles = delays * (SAMPLE_RATE / grid.size)
+    high = _unit_phasors(cycles, np.arange(grid.high_steps) * grid.low_steps)  # (r, n, high)
+    low = _unit_phasors(cycles, np.arange(grid.low_steps))  # (r, n, low)
+    weighted_high = (weights[..., None] * high[:, None]).transpose(0, 1, 3, 2).reshape(len(delays), -1, delays.shape[1])
+    with _single_threaded_blas():
+        products = weighted_high @ low  # (r, w * high, low)
+    return products.reshape(*weights.shape[:2], -1)[..., : len(grid.pole)]
+
+
 def _ear_spectra(grid: _FrequencyGrid, delays: np.ndarray, amplitude: np.ndarray,
                  alpha: np.ndarray) -> np.ndarray:
     """Spectra (ears, bins) on ``grid``: in each row every arrival an exact fractional delay through the
-    head shadow. ``delays`` and ``alpha`` are (ears, n), ``amplitude`` (n,) or (ears, n).
+    head shadow. ``delays``, ``amplitude`` and ``alpha`` are (ears, n).
 
     The shadow H = (1 + j alpha w / 2 w0) / (1 + j w / 2 w0) splits into a sum weighted by the
-    amplitudes and one weighted by amplitude * alpha, both from one matrix product per row.
+    amplitudes and one weighted by amplitude * alpha.
     """
-    cycles = delays * (SAMPLE_RATE / grid.size)
-    high = _unit_phasors(cycles, np.arange(grid.high_steps) * grid.low_steps)  # (ears, n, high)
-    low = _unit_phasors(cycles, np.arange(grid.low_steps))  # (ears, n, low)
-    amplitude = np.broadcast_to(amplitude, delays.shape)
-    weights = np.stack([amplitude, amplitude * alpha], axis=1).astype(np.float32)  # (ears, 2, n)
-    weighted_high = (weights[..., None] * high[:, None]).transpose(0, 1, 3, 2).reshape(len(delays), -1, delays.shape[1])
-    with _single_threaded_blas():
-        products = weighted_high @ low  # (ears, 2 * high, low)
-    plain, shaded = products.reshape(len(delays), 2, -1)[:, :, : len(grid.pole)].transpose(1, 0, 2)
-    return grid.pole * (plain + grid.zero * shaded)
+    sums = _delay_sums(grid, delays, np.stack([amplitude, amplitude * alpha], axis=1).astype(np.float32))
+    return grid.pole * (sums[:, 0] + grid.zero * sums[:, 1])
 
 
 _EARS = np.array([-1.0, 1.0])  # ear axes, left then right
@@ -213,7 +218,7 @@ def early_responses(arrivals: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]
     An item is (directions, delays, amplitude): unit vectors (n, 3) from the head towards each arrival, delays
     (n,) in seconds below ``length / SAMPLE_RATE`` (less the echoes' 0.4 ms) and pressures (n,). Each arrival
     gets its ITD, head shadow per ear and, for the strongest of its item, the pinna echoes, on the shortest
-    FFT grid holding the item; the items on one grid are rendered together.
+    FFT grid holding the item; items on one grid are rendered together, a few of similar length at a time.
     """
     responses = np.zeros((len(arrivals), 2, length), dtype=np.float32)
     heard = np.flatnonzero([len(item[1]) > 0 for item in arrivals])
@@ -227,17 +232,29 @@ def early_responses(arrivals: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]
     starts = np.minimum(starts, length - sizes)
     alpha = angles.shadow_alpha(_EARS[:, None, None]).transpose(1, 0, 2)  # (k, ear, width)
     for size in np.unique(sizes):
-        rows = np.flatnonzero(sizes == size)
-        width = table.widths[rows].max()
-        ear_delays = (table.delays[rows, None, :width] + _ITD_SHARE[:, None] * angles.itd[rows, None, :width]
-                      - starts[rows, None, None] / SAMPLE_RATE)
-        amplitude = np.repeat(table.amplitude[rows, :width], 2, axis=0)
-        spectra = _ear_spectra(_frequency_grid(size), ear_delays.reshape(-1, width), amplitude,
-                               alpha[rows, :, :width].reshape(-1, width))
-        waves = scipy.fft.irfft(spectra, n=size, axis=1).reshape(len(rows), 2, size)
-        for row, wave in zip(rows, waves, strict=True):
-            responses[heard[row], :, starts[row] : starts[row] + size] = wave
+        on_grid = np.flatnonzero(sizes == size)
+        for rows in _similar_widths(on_grid[np.argsort(table.widths[on_grid], kind="stable")]):
+            _render_on_grid(responses, heard[rows], table, rows, angles.itd, alpha, starts, size)
     return responses
+
+
+def _similar_widths(rows: np.ndarray) -> list[np.ndarray]:
+    """Rows sorted by width in groups of :data:`_ITEMS_TOGETHER`, so that little of their padding is rendered."""
+    return np.array_split(rows, -(-len(rows) // _ITEMS_TOGETHER))
+
+
+def _render_on_grid(responses: np.ndarray, items: np.ndarray, table: _ArrivalTable, rows: np.ndarray,
+                    itd: np.ndarray, alpha: np.ndarray, starts: np.ndarray, size: int) -> None:
+    """Render ``rows`` of ``table`` on the FFT grid of ``size`` into ``responses[items]``, at their ``starts``."""
+    width = table.widths[rows].max()
+    ear_delays = (table.delays[rows, None, :width] + _ITD_SHARE[:, None] * itd[rows, None, :width]
+                  - starts[rows, None, None] / SAMPLE_RATE)
+    amplitude = np.repeat(table.amplitude[rows, :width], 2, axis=0)
+    spectra = _ear_spectra(_frequency_grid(size), ear_delays.reshape(-1, width), amplitude,
+                           alpha[rows, :, :width].reshape(-1, width))
+    waves = scipy.fft.irfft(spectra, n=size, axis=1).reshape(len(rows), 2, size)
+    for item, start, wave in zip(items, starts[rows], waves, strict=True):
+        responses[item, :, start : start + size] = wave
 
 
 def direction_filters(directions: np.ndarray, heading: int | np.ndarray, size: int) -> np.ndarray:
@@ -246,13 +263,19 @@ def direction_filters(directions: np.ndarray, heading: int | np.ndarray, size: i
 
     The same ITD, shadow and pinna as :func:`early_responses`, on the rfft grid of ``size`` samples: the
     filter a stream from that direction (e.g. the reverberation radiated by an opening) goes through,
-    evaluated on that grid as the sound and its pinna echoes, six arrivals per ear.
+    evaluated on that grid. Both ears hear the sound and its pinna echoes (one sum of six delays), each
+    delayed by its half of the ITD (the right ear's phasor the conjugate of the left's) through its shadow.
     """
     angles = head_angles(np.asarray(directions, dtype=float).reshape(-1, 3), heading)
+    grid = _frequency_grid(size)
     echo_delays, rho = angles.pinna_echoes()
     arrivals = np.column_stack([np.zeros(len(echo_delays)), echo_delays])  # (m, 6): the sound, then its echoes
-    ear_delays = arrivals[:, None, :] + np.multiply.outer(angles.itd, _ITD_SHARE)[:, :, None]  # (m, 2, 6)
-    alpha = np.repeat(angles.shadow_alpha(_EARS[:, None]).T[:, :, None], arrivals.shape[1], axis=2)
-    spectra = _ear_spectra(_frequency_grid(size), ear_delays.reshape(-1, arrivals.shape[1]), np.r_[1.0, rho],
-                           alpha.reshape(-1, arrivals.shape[1]))
-    return spectra.reshape(len(arrivals), 2, -1)
+    weights = np.broadcast_to(np.r_[1.0, rho].astype(np.float32), (len(arrivals), 1, arrivals.shape[1]))
+    pinna = _delay_sums(grid, arrivals, weights)[:, 0]
+    unit = np.ones((len(arrivals), 1, 1), dtype=np.float32)
+    left_delay = _delay_sums(grid, _ITD_SHARE[0] * angles.itd[:, None], unit)[:, 0]
+    filters = np.empty((len(arrivals), 2, len(grid.pole)), dtype=np.complex64)
+    for ear, (alpha, delay) in enumerate(zip(angles.shadow_alpha(_EARS[:, None]), (left_delay, left_delay.conj()),
+                                             strict=True)):
+        filters[:, ear] = grid.pole * (1 + alpha[:, None].astype(np.float32) * grid.zero) * pinna * delay
+    return filters
