@@ -631,7 +631,8 @@ class SceneAcoustics:
         owners = np.array([item for item, (_, _, streams) in enumerate(paths) for _ in streams], dtype=int)
         if len(owners):
             directions, spectra = (np.stack(column) for column in zip(*(s for p in paths for s in p[2]), strict=True))
-            filtered = spectra[:, None] * direction_filters(directions, headings[owners], RIR_LENGTH)
+            filtered = direction_filters(directions, headings[owners], RIR_LENGTH)
+            filtered *= spectra[:, None]
             heard, firsts, counts = np.unique(owners, return_index=True, return_counts=True)
             sums = filtered[firsts]
             for rank in range(1, counts.max()):  # each RIR's further streams, added in order

@@ -98,6 +98,7 @@ class _FrequencyGrid:
     high_steps: int
     pole: np.ndarray  # (bins,) complex64: anti-ringing taper / (1 + j w / 2 w0)
     zero: np.ndarray  # (bins,) complex64: j w / 2 w0
+    pole_zero: np.ndarray  # (bins,) complex64: their product
 
 
 @functools.lru_cache(maxsize=8)
@@ -108,7 +109,7 @@ def _frequency_grid(size: int) -> _FrequencyGrid:
     taper = np.cos(np.pi / 2 * np.clip((frequency - _TAPER_HZ[0]) / (_TAPER_HZ[1] - _TAPER_HZ[0]), 0, 1)) ** 2
     corner = 2 * np.pi * frequency / (2 * SPEED_OF_SOUND / HEAD_RADIUS)
     pole, zero = (taper / (1 + 1j * corner)).astype(np.complex64), (1j * corner).astype(np.complex64)
-    return _FrequencyGrid(size, low_steps, int(np.ceil(bins / low_steps)), pole, zero)
+    return _FrequencyGrid(size, low_steps, int(np.ceil(bins / low_steps)), pole, zero, pole * zero)
 
 
 def _unit_phasors(cycles: np.ndarray, steps: np.ndarray) -> np.ndarray:
@@ -275,7 +276,8 @@ def direction_filters(directions: np.ndarray, heading: int | np.ndarray, size: i
     unit = np.ones((len(arrivals), 1, 1), dtype=np.float32)
     left_delay = _delay_sums(grid, _ITD_SHARE[0] * angles.itd[:, None], unit)[:, 0]
     filters = np.empty((len(arrivals), 2, len(grid.pole)), dtype=np.complex64)
-    for ear, (alpha, delay) in enumerate(zip(angles.shadow_alpha(_EARS[:, None]), (left_delay, left_delay.conj()),
-                                             strict=True)):
-        filters[:, ear] = grid.pole * (1 + alpha[:, None].astype(np.float32) * grid.zero) * pinna * delay
+    np.multiply(pinna, left_delay, out=filters[:, 0])
+    np.multiply(pinna, np.conjugate(left_delay, out=left_delay), out=filters[:, 1])
+    for ear, alpha in enumerate(angles.shadow_alpha(_EARS[:, None]).astype(np.float32)):
+        filters[:, ear] *= grid.pole + alpha[:, None] * grid.pole_zero
     return filters
