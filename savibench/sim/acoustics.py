@@ -311,7 +311,7 @@ def acoustics_cache_path(scene: Scene) -> Path:
 
 @functools.lru_cache(maxsize=48)
 def _band_decay_cached(rate: tuple[float, ...]) -> np.ndarray:
-    return np.exp(-np.outer(rate, _TRAVELLED)).astype(np.float32)
+    return np.exp(-np.outer(rate, _TRAVELLED).astype(np.float32))  # float32 exp: vectorised, within 1e-6
 
 
 def _band_decay(rate: np.ndarray) -> np.ndarray:
@@ -505,7 +505,7 @@ class SceneAcoustics:
         hand-over. Heading-independent, so cached with the path.
 
         Band b of emitter e decays as exp(-k_b (d - pre_e)) = exp(-k_b d) exp(k_b pre_e), so the sum over
-        emitters is one product of a (bands, emitters) matrix with the emitters' band-free shapes.
+        emitters is a sum of the emitters' band-free shapes weighted per band.
         """
         rate = 13.8 / (SPEED_OF_SOUND * room.t60)  # per metre of path, per band
         shapes = np.zeros((len(emitters), RIR_LENGTH), dtype=np.float32)
@@ -519,7 +519,8 @@ class SceneAcoustics:
             shape *= gain * 4 * np.pi / room.volume * (SPEED_OF_SOUND / SAMPLE_RATE)
             shape[: end - begin] *= np.sin(np.pi / 2 * (_TRAVELLED[begin:end] - fade_from) / CROSSFADE_DISTANCE) ** 2
         pre = np.array([emitter.pre_distance for emitter in emitters])
-        weights = np.exp(np.outer(rate, pre)).astype(np.float32) @ shapes
+        # Broadcast, not a matrix product: BLAS takes ten times longer over one emitter.
+        weights = (np.exp(np.outer(rate, pre)).astype(np.float32)[:, :, None] * shapes).sum(axis=1)
         weights *= _band_decay(rate)
         return np.sqrt(weights, out=weights)
 
