@@ -528,10 +528,7 @@ class SceneAcoustics:
         """(2, RIR_LENGTH) late reverberation: scene-fixed noise bands at an offset drawn from ``key``,
         each under its band's ``envelope`` row."""
         start = zlib.crc32(repr(key).encode()) % RIR_LENGTH
-        tail, term = np.zeros((2, RIR_LENGTH), dtype=np.float32), np.empty((2, RIR_LENGTH), dtype=np.float32)
-        for band, level in zip(self._band_noise[:, :, start : start + RIR_LENGTH], envelope, strict=True):
-            tail += np.multiply(band, level, out=term)
-        return tail
+        return np.einsum("bet,bt->et", self._band_noise[:, :, start : start + RIR_LENGTH], envelope)
 
     def _opening_stream(self, opening: _Opening, receiver: np.ndarray, key: tuple) -> tuple[np.ndarray, np.ndarray]:
         """The far room's reverberation radiated by an opening towards ``receiver``: the unit direction (3,)
@@ -561,7 +558,7 @@ class SceneAcoustics:
         pressure[first:] = level.astype(np.float32) @ (noise * _band_decay(0.5 * rate)[:, first:])
         rising = (_TRAVELLED[first:onset_end] - distance - opening.delay_distance) / _STREAM_ONSET
         pressure[first:onset_end] *= np.sin(np.pi / 2 * rising)
-        return aim / max(distance, 1e-9), scipy.fft.rfft(pressure).astype(np.complex64)
+        return aim / max(distance, 1e-9), scipy.fft.rfft(pressure)  # complex64, as pressure is float32
 
     def _propagation(self, source: np.ndarray, source_room: int, path_key: tuple, node: int) -> tuple:
         """Arrivals from a source to a node's ears, the rendered late tail and the openings' streams: shared
