@@ -167,7 +167,7 @@ class _PairRenderer:
         self.scene: Scene | None = None
         self.acoustics: SceneAcoustics | None = None
         # RIRs are rarely drawn twice, so none are cached; clip segments are (a clip third has 20-33 windows).
-        self.audio = AudioRenderer(rir_for=self._rir, rir_cache_size=0)
+        self.audio = AudioRenderer(rir_for=self._rir, rir_cache_size=0, rirs_for=self._rirs)
 
     def use_scene(self, scene: Scene) -> None:
         """Render in ``scene`` from now on (its acoustics loaded from, or built into, the cache)."""
@@ -175,8 +175,10 @@ class _PairRenderer:
             self.scene, self.acoustics = scene, SceneAcoustics.load(scene)
 
     def _rir(self, key) -> np.ndarray:
-        scene_id, source, node, heading = key
-        return self.acoustics.rir(source, node, heading)
+        return self._rirs([key])[0]
+
+    def _rirs(self, keys) -> list[np.ndarray]:
+        return self.acoustics.rirs([(source, node, heading) for _, source, node, heading in keys])
 
     def clip_id(self, category: str) -> str:
         """The registered clip of ``category``'s heard third (the env's clip id)."""

@@ -55,7 +55,7 @@ _N_BINS = N_FFT // 2 + 1  # 257
 _TIME_BLOCKS = -(-_N_FRAMES // POOL)  # 26
 _FREQUENCY_BLOCKS = -(-_N_BINS // POOL)  # 65
 _CHUNK_EARS = 4
-_FFT_ROWS = 16  # rows of 32768 samples (2 MB) transformed at a time: batches this small stay in cache
+_FFT_ROWS = 16  # ears convolved at a time (2 MB of spectra at 32768): batches this small stay in cache
 # RIR spectra cached per env of a batch: room for the four headings of an agent's node and of the
 # two nodes before it, to which an agent turning in place or stepping back returns.
 RIR_SPECTRA_PER_ENV = 12
@@ -83,14 +83,9 @@ def _fft_threads(workers: int) -> Iterator[object]:
 
 
 def _rfft(signal: np.ndarray, workers: int) -> np.ndarray:
-    """Real FFT along the last axis of a writable float32 array: complex64, :data:`_FFT_ROWS` rows at a time."""
-    spectrum = np.empty((*signal.shape[:-1], signal.shape[-1] // 2 + 1), dtype=np.complex64)
-    rows, spectrum_rows = signal.reshape(-1, signal.shape[-1]), spectrum.reshape(-1, spectrum.shape[-1])
+    """Real FFT along the last axis of a writable float32 array: complex64."""
     with _fft_threads(workers) as torch:
-        for first in range(0, rows.shape[0], _FFT_ROWS):
-            chunk = slice(first, first + _FFT_ROWS)
-            torch.fft.rfft(torch.from_numpy(rows[chunk]), dim=-1, out=torch.from_numpy(spectrum_rows[chunk]))
-    return spectrum
+        return torch.fft.rfft(torch.from_numpy(signal), dim=-1).numpy()
 
 
 def _irfft(spectrum: np.ndarray, size: int, workers: int) -> np.ndarray:

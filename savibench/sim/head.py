@@ -46,7 +46,7 @@ _PINNA_D = np.array([1.0, 0.5, 0.5, 0.5, 0.5])
 _PINNA_RATE = 44100.0  # Hz, the sample rate of the table's delays
 _TAPER_HZ = (7000.0, 8000.0)  # raised-cosine roll-off to Nyquist, so fractional delays ring briefly
 EARLY_MARGIN = 64  # samples of the early FFT grid kept free around the arrivals
-_ITEMS_TOGETHER = 8  # responses rendered in one product (their arrivals padded to the longest)
+_WIDTH_STEP = 32  # arrivals (and echoes) of a response are padded to a multiple of this
 
 
 @dataclass(frozen=True)
@@ -178,7 +178,8 @@ _ITD_SHARE = np.array([0.5, -0.5])  # share of the ITD each ear's arrival is del
 
 @dataclass(frozen=True)
 class _ArrivalTable:
-    """Several responses' arrivals, each its own row of padded (k, width) arrays (amplitude 0 in the padding):
+    """Several responses' arrivals, each its own row of (k, width) arrays padded to a multiple of
+    :data:`_WIDTH_STEP` (amplitude 0 in the padding):
     an item's arrivals first, then the pinna echoes of its :data:`PINNA_ARRIVALS` strongest, loudest first."""
 
     directions: np.ndarray  # (k, width, 3) unit vectors from the head
@@ -202,8 +203,9 @@ class _ArrivalTable:
         echo_columns = (counts[owner[strongest]] + len(rho) * rank)[:, None] + np.arange(len(rho))
         columns = np.concatenate([np.arange(len(owner)) - starts[owner], echo_columns.ravel()])
         widths = counts + len(rho) * np.minimum(counts, PINNA_ARRIVALS)
-        table = cls(np.zeros((len(arrivals), widths.max(), 3)), np.zeros((len(arrivals), widths.max())),
-                    np.zeros((len(arrivals), widths.max())), np.minimum.reduceat(delays, starts), widths)
+        padded = -(-widths.max() // _WIDTH_STEP) * _WIDTH_STEP
+        table = cls(np.zeros((len(arrivals), padded, 3)), np.zeros((len(arrivals), padded)),
+                    np.zeros((len(arrivals), padded)), np.minimum.reduceat(delays, starts), widths)
         echo_directions = np.repeat(directions[strongest], len(rho), axis=0)
         table.directions[rows, columns] = np.concatenate([directions, echo_directions])
         table.delays[rows, columns] = np.concatenate([delays, (delays[strongest, None] + echo_delays).ravel()])
@@ -232,22 +234,19 @@ def early_responses(arrivals: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]
     sizes = np.minimum(np.left_shift(1, np.ceil(np.log2(np.maximum(spans, 1024))).astype(int)), length)
     starts = np.minimum(starts, length - sizes)
     alpha = angles.shadow_alpha(_EARS[:, None, None]).transpose(1, 0, 2)  # (k, ear, width)
-    for size in np.unique(sizes):
-        on_grid = np.flatnonzero(sizes == size)
-        for rows in _similar_widths(on_grid[np.argsort(table.widths[on_grid], kind="stable")]):
-            _render_on_grid(responses, heard[rows], table, rows, angles.itd, alpha, starts, size)
+    # Items are padded to a whole number of width steps, each its own: how BLAS splits a product's sums
+    # depends on their length, and a response must not depend on which others it is rendered with.
+    widths = -(-table.widths // _WIDTH_STEP) * _WIDTH_STEP
+    for size, width in sorted({*zip(sizes.tolist(), widths.tolist(), strict=True)}):
+        rows = np.flatnonzero((sizes == size) & (widths == width))
+        _render_on_grid(responses, heard[rows], table, rows, angles.itd, alpha, starts, size, width)
     return responses
 
 
-def _similar_widths(rows: np.ndarray) -> list[np.ndarray]:
-    """Rows sorted by width in groups of :data:`_ITEMS_TOGETHER`, so that little of their padding is rendered."""
-    return np.array_split(rows, -(-len(rows) // _ITEMS_TOGETHER))
-
-
 def _render_on_grid(responses: np.ndarray, items: np.ndarray, table: _ArrivalTable, rows: np.ndarray,
-                    itd: np.ndarray, alpha: np.ndarray, starts: np.ndarray, size: int) -> None:
-    """Render ``rows`` of ``table`` on the FFT grid of ``size`` into ``responses[items]``, at their ``starts``."""
-    width = table.widths[rows].max()
+                    itd: np.ndarray, alpha: np.ndarray, starts: np.ndarray, size: int, width: int) -> None:
+    """Render ``rows`` of ``table``, ``width`` arrivals each (padding included), on the FFT grid of ``size``
+    into ``responses[items]``, at their ``starts``."""
     ear_delays = (table.delays[rows, None, :width] + _ITD_SHARE[:, None] * itd[rows, None, :width]
                   - starts[rows, None, None] / SAMPLE_RATE)
     amplitude = np.repeat(table.amplitude[rows, :width], 2, axis=0)
