@@ -291,6 +291,20 @@ def test_rirs_are_deterministic_and_cached_precomputation_matches(two_rooms, tmp
     assert not np.array_equal(rir, first.rir(source, node, 1))
 
 
+def test_rirs_rendered_together_equal_those_rendered_one_at_a_time(cpu_test_scene) -> None:
+    """A batch (as a vector env asks for) renders each RIR bit for bit as alone, whatever else is in it:
+    fails when an early response's padding depends on the batch (BLAS then sums it differently)."""
+    scene = cpu_test_scene
+    rng = np.random.default_rng(5)
+    requests = [(ears(scene, int(source)) - [0, 0, 0.5], int(node), int(heading))
+                for source, node, heading in zip(rng.integers(scene.num_nodes, size=40),
+                                                 rng.integers(scene.num_nodes, size=40), rng.integers(4, size=40),
+                                                 strict=True)]
+    together = SceneAcoustics(scene).rirs(requests)
+    alone = SceneAcoustics(scene)
+    assert all(np.array_equal(rir, alone.rir(*request)) for rir, request in zip(together, requests, strict=True))
+
+
 def test_bad_pose_or_source_is_a_one_line_error_naming_the_allowed_range(two_rooms) -> None:
     last = two_rooms.num_nodes - 1
     with pytest.raises(SavibenchError, match=rf"node {last + 1}.*allowed 0\.\.{last}"):
