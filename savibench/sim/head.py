@@ -112,15 +112,13 @@ def _frequency_grid(size: int) -> _FrequencyGrid:
     return _FrequencyGrid(size, low_steps, int(np.ceil(bins / low_steps)), pole, zero, pole * zero)
 
 
-def _unit_phasors(cycles: np.ndarray, steps: np.ndarray) -> np.ndarray:
-    """exp(-2 pi j cycles steps) as complex64 (..., len(steps)), the phase reduced in float64 first."""
-    turns = np.multiply.outer(cycles, steps)
+def _unit_phasors(turns: np.ndarray) -> np.ndarray:
+    """exp(-2 pi j turns) as complex64, the turns (float64, overwritten) reduced to [0, 1) first."""
     turns -= np.floor(turns)  # exactly np.mod(turns, 1.0), several times faster
-    phase = (2 * np.pi * turns).astype(np.float32)
+    phase = (-2 * np.pi * turns).astype(np.float32)
     phasors = np.empty(phase.shape, dtype=np.complex64)
     np.cos(phase, out=phasors.real)
     np.sin(phase, out=phasors.imag)
-    np.negative(phasors.imag, out=phasors.imag)
     return phasors
 
 
@@ -152,9 +150,9 @@ def _delay_sums(grid: _FrequencyGrid, delays: np.ndarray, weights: np.ndarray) -
     """(r, w, bins) complex64 on ``grid``: per row of ``delays`` (r, n) in seconds, the ``w`` sums over its
     arrivals of exact fractional delays weighted by ``weights`` (r, w, n), one matrix product per row."""
     cycles = delays * (SAMPLE_RATE / grid.size)
-    high = _unit_phasors(cycles, np.arange(grid.high_steps) * grid.low_steps)  # (r, n, high)
-    low = _unit_phasors(cycles, np.arange(grid.low_steps))  # (r, n, low)
-    weighted_high = (weights[..., None] * high[:, None]).transpose(0, 1, 3, 2).reshape(len(delays), -1, delays.shape[1])
+    high = _unit_phasors(cycles[:, None, :] * (np.arange(grid.high_steps) * grid.low_steps)[:, None])  # (r, high, n)
+    low = _unit_phasors(cycles[:, :, None] * np.arange(grid.low_steps))  # (r, n, low)
+    weighted_high = (weights[:, :, None, :] * high[:, None]).reshape(len(delays), -1, delays.shape[1])
     with _single_threaded_blas():
         products = weighted_high @ low  # (r, w * high, low)
     return products.reshape(*weights.shape[:2], -1)[..., : len(grid.pole)]
