@@ -55,7 +55,7 @@ _N_BINS = N_FFT // 2 + 1  # 257
 _TIME_BLOCKS = -(-_N_FRAMES // POOL)  # 26
 _FREQUENCY_BLOCKS = -(-_N_BINS // POOL)  # 65
 _CHUNK_EARS = 4
-_FFT_ROWS = 16  # ears convolved at a time (2 MB of spectra at 32768): batches this small stay in cache
+_ITEMS_CONVOLVED = 8  # items convolved at a time (2 MB of spectra at FFT size 32768): they stay in cache
 # RIR spectra cached per env of a batch: room for the four headings of an agent's node and of the
 # two nodes before it, to which an agent turning in place or stepping back returns.
 RIR_SPECTRA_PER_ENV = 12
@@ -228,7 +228,7 @@ def _convolve(
     A few items at a time, so that their products stay in cache for the inverse FFT.
     """
     received = np.empty((len(rir_spectra), 2, WINDOW_SAMPLES), dtype=np.float32)
-    chunk = _FFT_ROWS // 2
+    chunk = _ITEMS_CONVOLVED
     product = np.empty((min(len(rir_spectra), chunk), 2, size // 2 + 1), dtype=np.complex64)
     for first in range(0, len(rir_spectra), chunk):
         count = min(chunk, len(rir_spectra) - first)
