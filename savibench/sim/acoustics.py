@@ -57,7 +57,7 @@ import hashlib
 import json
 import zlib
 from collections import OrderedDict
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -70,7 +70,7 @@ from scipy.sparse.csgraph import shortest_path
 
 from savibench.errors import SavibenchError
 from savibench.sim.cache import cache_dir, load_entry, save_entry
-from savibench.sim.head import EARLY_MARGIN, SAMPLE_RATE, SPEED_OF_SOUND, direction_filters, early_response
+from savibench.sim.head import EARLY_MARGIN, SAMPLE_RATE, SPEED_OF_SOUND, direction_filters, early_responses
 from savibench.sim.materials import (
     MID_BANDS,
     SOFT_FURNITURE,
@@ -311,7 +311,7 @@ def acoustics_cache_path(scene: Scene) -> Path:
 
 @functools.lru_cache(maxsize=48)
 def _band_decay_cached(rate: tuple[float, ...]) -> np.ndarray:
-    return np.exp(-np.outer(rate, _TRAVELLED)).astype(np.float32)
+    return np.exp(-np.outer(rate, _TRAVELLED).astype(np.float32))  # float32 exp: vectorised, within 1e-6
 
 
 def _band_decay(rate: np.ndarray) -> np.ndarray:
@@ -505,31 +505,30 @@ class SceneAcoustics:
         hand-over. Heading-independent, so cached with the path.
 
         Band b of emitter e decays as exp(-k_b (d - pre_e)) = exp(-k_b d) exp(k_b pre_e), so the sum over
-        emitters is one product of a (bands, emitters) matrix with the emitters' band-free shapes.
+        emitters is a sum of the emitters' band-free shapes weighted per band.
         """
         rate = 13.8 / (SPEED_OF_SOUND * room.t60)  # per metre of path, per band
         shapes = np.zeros((len(emitters), RIR_LENGTH), dtype=np.float32)
         for row, (emitter, handover, gain) in enumerate(zip(emitters, handovers, gains, strict=True)):
             fade_from = emitter.pre_distance + handover - CROSSFADE_DISTANCE
             begin, end = np.searchsorted(_TRAVELLED, [fade_from, fade_from + CROSSFADE_DISTANCE])
-            ramp = np.ones(RIR_LENGTH - begin)
-            rising = (_TRAVELLED[begin:end] - fade_from) / CROSSFADE_DISTANCE
-            ramp[: end - begin] = np.sin(np.pi / 2 * rising) ** 2
             inside = _TRAVELLED[begin:] - emitter.pre_distance
-            spread = (inside / np.maximum(inside + emitter.pre_distance, MIN_DISTANCE)) ** 2
-            shapes[row, begin:] = gain * 4 * np.pi / room.volume * spread * ramp * (SPEED_OF_SOUND / SAMPLE_RATE)
+            shape = shapes[row, begin:]
+            np.divide(inside, np.maximum(inside + emitter.pre_distance, MIN_DISTANCE), out=shape, casting="same_kind")
+            np.square(shape, out=shape)
+            shape *= gain * 4 * np.pi / room.volume * (SPEED_OF_SOUND / SAMPLE_RATE)
+            shape[: end - begin] *= np.sin(np.pi / 2 * (_TRAVELLED[begin:end] - fade_from) / CROSSFADE_DISTANCE) ** 2
         pre = np.array([emitter.pre_distance for emitter in emitters])
-        weights = np.exp(np.outer(rate, pre)).astype(np.float32) @ shapes
-        return np.sqrt(weights * _band_decay(rate))
+        # Broadcast, not a matrix product: BLAS takes ten times longer over one emitter.
+        weights = (np.exp(np.outer(rate, pre)).astype(np.float32)[:, :, None] * shapes).sum(axis=1)
+        weights *= _band_decay(rate)
+        return np.sqrt(weights, out=weights)
 
     def _tail(self, envelope: np.ndarray, key: tuple) -> np.ndarray:
         """(2, RIR_LENGTH) late reverberation: scene-fixed noise bands at an offset drawn from ``key``,
         each under its band's ``envelope`` row."""
         start = zlib.crc32(repr(key).encode()) % RIR_LENGTH
-        tail = np.zeros((2, RIR_LENGTH), dtype=np.float32)
-        for band, level in zip(self._band_noise[:, :, start : start + RIR_LENGTH], envelope, strict=True):
-            tail += band * level
-        return tail
+        return np.einsum("bet,bt->et", self._band_noise[:, :, start : start + RIR_LENGTH], envelope)
 
     def _opening_stream(self, opening: _Opening, receiver: np.ndarray, key: tuple) -> tuple[np.ndarray, np.ndarray]:
         """The far room's reverberation radiated by an opening towards ``receiver``: the unit direction (3,)
@@ -551,13 +550,15 @@ class SceneAcoustics:
         level = np.sqrt(share * opening.coupling * diffuse * rate * (SPEED_OF_SOUND / SAMPLE_RATE))
         # Amplitude exp(-k (d - r) / 2) from the room's table of exp(-k d / 2), silent before the onset.
         level *= np.exp(0.5 * rate * distance)
-        onset = np.sin(np.pi / 2 * np.clip((_TRAVELLED - distance - opening.delay_distance) / _STREAM_ONSET, 0, 1))
-        first = int(np.searchsorted(_TRAVELLED, distance + opening.delay_distance))
+        arrival = distance + opening.delay_distance
+        first, onset_end = np.searchsorted(_TRAVELLED, [arrival, arrival + _STREAM_ONSET])
         start = zlib.crc32(repr((key, door.id)).encode()) % RIR_LENGTH
         noise = self._band_noise[:, 0, start + first : start + RIR_LENGTH]
         pressure = np.zeros(RIR_LENGTH, dtype=np.float32)
-        pressure[first:] = (level.astype(np.float32) @ (noise * _band_decay(0.5 * rate)[:, first:])) * onset[first:]
-        return aim / max(distance, 1e-9), scipy.fft.rfft(pressure).astype(np.complex64)
+        pressure[first:] = level.astype(np.float32) @ (noise * _band_decay(0.5 * rate)[:, first:])
+        rising = (_TRAVELLED[first:onset_end] - distance - opening.delay_distance) / _STREAM_ONSET
+        pressure[first:onset_end] *= np.sin(np.pi / 2 * rising)
+        return aim / max(distance, 1e-9), scipy.fft.rfft(pressure)  # complex64, as pressure is float32
 
     def _propagation(self, source: np.ndarray, source_room: int, path_key: tuple, node: int) -> tuple:
         """Arrivals from a source to a node's ears, the rendered late tail and the openings' streams: shared
@@ -591,30 +592,65 @@ class SceneAcoustics:
         ``source_xyz`` is the emitting point in metres (rounded to 1 mm); the ears are ``EAR_HEIGHT``
         above ``node``, facing ``heading`` (0 +x, 1 +y, 2 -x, 3 -y).
         """
-        source, source_room, node, heading = self._checked(source_xyz, node, heading)
-        key = (*np.round(source * 1000).astype(int).tolist(), node, heading)
-        if key in self._recent:
-            self._recent.move_to_end(key)
-            return self._recent[key]
-        arrivals, tail, streams = self._propagation(source, source_room, key[:-1], node)
-        response = np.zeros((2, RIR_LENGTH))
-        if arrivals:
-            columns = list(zip(*arrivals, strict=True))
-            directions, delays, amplitude = (np.concatenate(column) for column in columns[:3])
-            audible = delays < (RIR_LENGTH - EARLY_MARGIN) / SAMPLE_RATE
-            response += early_response(directions[audible], delays[audible], amplitude[audible], heading,
-                                       RIR_LENGTH)
-            response += tail
-        if streams:
-            spectra = sum(spectrum * direction_filters(direction, heading, RIR_LENGTH)
-                          for direction, spectrum in streams)
-            response += scipy.fft.irfft(spectra, n=RIR_LENGTH, axis=1)
-        result = response.astype(np.float32)
-        result.flags.writeable = False
-        self._recent[key] = result
-        if len(self._recent) > RIR_CACHE_SIZE:
-            self._recent.popitem(last=False)
-        return result
+        return self.rirs([(source_xyz, node, heading)])[0]
+
+    def rirs(self, requests: Sequence[tuple[object, int, int]]) -> list[np.ndarray]:
+        """:meth:`rir` for each (source_xyz, node, heading) of ``requests``; those not cached are rendered
+        together, the binaural part of all of them in a few array operations."""
+        keyed = []
+        for source_xyz, node, heading in requests:
+            source, source_room, node, heading = self._checked(source_xyz, node, heading)
+            keyed.append(((*np.round(source * 1000).astype(int).tolist(), node, heading), source, source_room))
+        found: dict[tuple, np.ndarray | None] = {}
+        missing = []
+        for key, source, source_room in keyed:
+            if key in found:
+                continue
+            found[key] = self._recent.get(key)
+            if found[key] is None:
+                missing.append((key, source, source_room))
+            else:
+                self._recent.move_to_end(key)
+        for (key, _, _), response in zip(missing, self._render(missing), strict=True):
+            found[key] = self._recent[key] = response
+            if len(self._recent) > RIR_CACHE_SIZE:
+                self._recent.popitem(last=False)
+        return [found[key] for key, _, _ in keyed]
+
+    def _render(self, missing: list[tuple[tuple, np.ndarray, int]]) -> list[np.ndarray]:
+        """Read-only RIRs for (key, source, source room) items: the early arrivals and the openings' streams
+        through the head of every item at once, plus each item's diffuse tail."""
+        paths = [self._propagation(source, source_room, key[:-1], key[-2]) for key, source, source_room in missing]
+        headings = np.array([key[-1] for key, _, _ in missing], dtype=int)
+        responses = early_responses([self._audible(arrivals) for arrivals, _, _ in paths], headings, RIR_LENGTH)
+        for response, (arrivals, tail, _) in zip(responses, paths, strict=True):
+            if arrivals:
+                response += tail
+        owners = np.array([item for item, (_, _, streams) in enumerate(paths) for _ in streams], dtype=int)
+        if len(owners):
+            directions, spectra = (np.stack(column) for column in zip(*(s for p in paths for s in p[2]), strict=True))
+            filtered = direction_filters(directions, headings[owners], RIR_LENGTH)
+            filtered *= spectra[:, None]
+            heard, firsts, counts = np.unique(owners, return_index=True, return_counts=True)
+            sums = filtered[firsts]
+            for rank in range(1, counts.max()):  # each RIR's further streams, added in order
+                more = counts > rank
+                sums[more] += filtered[firsts[more] + rank]
+            responses[heard] += scipy.fft.irfft(sums, n=RIR_LENGTH, axis=-1)
+        rendered = [response.copy() for response in responses]  # own memory: the LRU keeps them one by one
+        for response in rendered:
+            response.flags.writeable = False
+        return rendered
+
+    @staticmethod
+    def _audible(arrivals: list[tuple]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The early arrivals of all emitters (directions, delays, amplitudes) that end inside the RIR."""
+        if not arrivals:
+            return np.zeros((0, 3)), np.zeros(0), np.zeros(0)
+        columns = list(zip(*arrivals, strict=True))
+        directions, delays, amplitude = (np.concatenate(column) for column in columns[:3])
+        audible = delays < (RIR_LENGTH - EARLY_MARGIN) / SAMPLE_RATE
+        return directions[audible], delays[audible], amplitude[audible]
 
 
 _BY_SCENE: OrderedDict[str, SceneAcoustics] = OrderedDict()

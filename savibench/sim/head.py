@@ -22,7 +22,9 @@ Brown & Duda, "A structural model for binaural sound synthesis", IEEE Trans. Spe
 
 from __future__ import annotations
 
+import contextlib
 import functools
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,8 +45,8 @@ _PINNA_B = np.array([2.0, 4.0, 7.0, 11.0, 13.0])
 _PINNA_D = np.array([1.0, 0.5, 0.5, 0.5, 0.5])
 _PINNA_RATE = 44100.0  # Hz, the sample rate of the table's delays
 _TAPER_HZ = (7000.0, 8000.0)  # raised-cosine roll-off to Nyquist, so fractional delays ring briefly
-_FILTER_GRID = 512  # samples of the grid the filters of a steady direction are evaluated on
 EARLY_MARGIN = 64  # samples of the early FFT grid kept free around the arrivals
+_WIDTH_STEP = 32  # arrivals (and echoes) of a response are padded to a multiple of this
 
 
 @dataclass(frozen=True)
@@ -72,13 +74,14 @@ class HeadAngles:
         return (_PINNA_A * spread + _PINNA_B) / _PINNA_RATE, _PINNA_RHO
 
 
-def head_angles(directions: np.ndarray, heading: int) -> HeadAngles:
-    """Angles of unit ``directions`` (n, 3) from the head towards each arrival, for a head facing ``heading``."""
+def head_angles(directions: np.ndarray, heading: int | np.ndarray) -> HeadAngles:
+    """Angles of unit ``directions`` (n, 3) from the head towards each arrival, for a head facing ``heading``
+    (one for all, or one per direction)."""
     facing = HEADING_VECTORS[heading]
-    right = np.array([facing[1], -facing[0], 0.0])
-    lateral = np.clip(directions @ right, -1.0, 1.0)
-    azimuth = np.degrees(np.arctan2(lateral, directions @ facing))
-    elevation = np.degrees(np.arcsin(np.clip(directions[:, 2], -1.0, 1.0)))
+    right = facing[..., [1, 0, 2]] * np.array([1.0, -1.0, 0.0])
+    lateral = np.clip((directions * right).sum(axis=-1), -1.0, 1.0)
+    azimuth = np.degrees(np.arctan2(lateral, (directions * facing).sum(axis=-1)))
+    elevation = np.degrees(np.arcsin(np.clip(directions[..., 2], -1.0, 1.0)))
     return HeadAngles(lateral, azimuth, elevation)
 
 
@@ -95,6 +98,7 @@ class _FrequencyGrid:
     high_steps: int
     pole: np.ndarray  # (bins,) complex64: anti-ringing taper / (1 + j w / 2 w0)
     zero: np.ndarray  # (bins,) complex64: j w / 2 w0
+    pole_zero: np.ndarray  # (bins,) complex64: their product
 
 
 @functools.lru_cache(maxsize=8)
@@ -105,95 +109,172 @@ def _frequency_grid(size: int) -> _FrequencyGrid:
     taper = np.cos(np.pi / 2 * np.clip((frequency - _TAPER_HZ[0]) / (_TAPER_HZ[1] - _TAPER_HZ[0]), 0, 1)) ** 2
     corner = 2 * np.pi * frequency / (2 * SPEED_OF_SOUND / HEAD_RADIUS)
     pole, zero = (taper / (1 + 1j * corner)).astype(np.complex64), (1j * corner).astype(np.complex64)
-    return _FrequencyGrid(size, low_steps, int(np.ceil(bins / low_steps)), pole, zero)
+    return _FrequencyGrid(size, low_steps, int(np.ceil(bins / low_steps)), pole, zero, pole * zero)
 
 
-def _unit_phasors(cycles: np.ndarray, steps: np.ndarray) -> np.ndarray:
-    """exp(-2 pi j cycles steps) as complex64 (n, len(steps)), the phase reduced in float64 first."""
-    phase = (2 * np.pi * np.mod(np.outer(cycles, steps), 1.0)).astype(np.float32)
+def _unit_phasors(turns: np.ndarray) -> np.ndarray:
+    """exp(-2 pi j turns) as complex64, the turns (float64, overwritten) reduced to [0, 1) first."""
+    turns -= np.floor(turns)  # exactly np.mod(turns, 1.0), several times faster
+    phase = (-2 * np.pi * turns).astype(np.float32)
     phasors = np.empty(phase.shape, dtype=np.complex64)
     np.cos(phase, out=phasors.real)
-    np.negative(np.sin(phase), out=phasors.imag)
+    np.sin(phase, out=phasors.imag)
     return phasors
 
 
 @functools.cache
-def _blas() -> threadpoolctl.ThreadpoolController:
-    return threadpoolctl.ThreadpoolController()
+def _blas_libraries() -> tuple:
+    return tuple(threadpoolctl.ThreadpoolController().select(user_api="blas").lib_controllers)
 
 
-def _ear_spectrum(grid: _FrequencyGrid, delays: np.ndarray, amplitude: np.ndarray,
-                  alpha: np.ndarray) -> np.ndarray:
-    """One ear's spectrum on ``grid``: every arrival an exact fractional delay through the head shadow.
+@contextlib.contextmanager
+def _single_threaded_blas() -> Iterator[None]:
+    """BLAS on one thread inside: products this small only lose to thread contention.
+
+    Sets the loaded BLAS libraries' thread counts directly (threadpoolctl's ``limit`` looks every
+    library up afresh, which costs more than the products it guards).
+    """
+    previous = [library.num_threads for library in _blas_libraries()]
+    for library, threads in zip(_blas_libraries(), previous, strict=True):
+        if threads != 1:
+            library.set_num_threads(1)
+    try:
+        yield
+    finally:
+        for library, threads in zip(_blas_libraries(), previous, strict=True):
+            if threads != 1:
+                library.set_num_threads(threads)
+
+
+def _delay_sums(grid: _FrequencyGrid, delays: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(r, w, bins) complex64 on ``grid``: per row of ``delays`` (r, n) in seconds, the ``w`` sums over its
+    arrivals of exact fractional delays weighted by ``weights`` (r, w, n), one matrix product per row."""
+    cycles = delays * (SAMPLE_RATE / grid.size)
+    high = _unit_phasors(cycles[:, None, :] * (np.arange(grid.high_steps) * grid.low_steps)[:, None])  # (r, high, n)
+    low = _unit_phasors(cycles[:, :, None] * np.arange(grid.low_steps))  # (r, n, low)
+    weighted_high = (weights[:, :, None, :] * high[:, None]).reshape(len(delays), -1, delays.shape[1])
+    with _single_threaded_blas():
+        products = weighted_high @ low  # (r, w * high, low)
+    return products.reshape(*weights.shape[:2], -1)[..., : len(grid.pole)]
+
+
+def _ear_spectra(grid: _FrequencyGrid, delays: np.ndarray, amplitude: np.ndarray,
+                 alpha: np.ndarray) -> np.ndarray:
+    """Spectra (ears, bins) on ``grid``: in each row every arrival an exact fractional delay through the
+    head shadow. ``delays``, ``amplitude`` and ``alpha`` are (ears, n).
 
     The shadow H = (1 + j alpha w / 2 w0) / (1 + j w / 2 w0) splits into a sum weighted by the
-    amplitudes and one weighted by amplitude * alpha, both from one matrix product.
+    amplitudes and one weighted by amplitude * alpha.
     """
-    cycles = delays * (SAMPLE_RATE / grid.size)
-    high = _unit_phasors(cycles, np.arange(grid.high_steps) * grid.low_steps)
-    low = _unit_phasors(cycles, np.arange(grid.low_steps))
-    weights = np.stack([amplitude, amplitude * alpha]).astype(np.float32)
-    weighted_high = (weights[:, :, None] * high[None]).transpose(0, 2, 1).reshape(-1, len(delays))
-    with _blas().limit(limits=1, user_api="blas"):  # products this small only lose to thread contention
-        plain, shaded = (weighted_high @ low).reshape(2, -1)[:, : len(grid.pole)]
-    return grid.pole * (plain + grid.zero * shaded)
+    sums = _delay_sums(grid, delays, np.stack([amplitude, amplitude * alpha], axis=1).astype(np.float32))
+    return grid.pole * (sums[:, 0] + grid.zero * sums[:, 1])
 
 
-def _with_pinna_echoes(directions: np.ndarray, delays: np.ndarray, amplitude: np.ndarray,
-                       heading: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The arrivals plus the pinna echoes of the :data:`PINNA_ARRIVALS` strongest, as more arrivals."""
-    strongest = np.argsort(-np.abs(amplitude), kind="stable")[:PINNA_ARRIVALS]
-    echo_delays, rho = head_angles(directions[strongest], heading).pinna_echoes()
-    return (np.concatenate([directions, np.repeat(directions[strongest], len(rho), axis=0)]),
-            np.concatenate([delays, (delays[strongest, None] + echo_delays).ravel()]),
-            np.concatenate([amplitude, (amplitude[strongest, None] * rho).ravel()]))
+_EARS = np.array([-1.0, 1.0])  # ear axes, left then right
+_ITD_SHARE = np.array([0.5, -0.5])  # share of the ITD each ear's arrival is delayed by
 
 
-def early_response(directions: np.ndarray, delays: np.ndarray, amplitude: np.ndarray,
-                   heading: int, length: int) -> np.ndarray:
-    """(2, length) binaural sum of discrete arrivals at the head facing ``heading``, left ear first.
+@dataclass(frozen=True)
+class _ArrivalTable:
+    """Several responses' arrivals, each its own row of (k, width) arrays padded to a multiple of
+    :data:`_WIDTH_STEP` (amplitude 0 in the padding):
+    an item's arrivals first, then the pinna echoes of its :data:`PINNA_ARRIVALS` strongest, loudest first."""
 
-    ``directions`` (n, 3) are unit vectors from the head towards each arrival, ``delays`` (n,) seconds
-    below ``length / SAMPLE_RATE`` (less the echoes' 0.4 ms), ``amplitude`` (n,) pressures. Each arrival
-    gets its ITD, head shadow per ear and, for the strongest, the pinna echoes, on the shortest FFT grid
-    holding them.
+    directions: np.ndarray  # (k, width, 3) unit vectors from the head
+    delays: np.ndarray  # (k, width) s
+    amplitude: np.ndarray  # (k, width)
+    first_delay: np.ndarray  # (k,) s, the earliest arrival of each row
+    widths: np.ndarray  # (k,) arrivals and echoes in each row
+
+    @classmethod
+    def of(cls, arrivals: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], headings: np.ndarray) -> _ArrivalTable:
+        counts = np.array([len(item[1]) for item in arrivals])
+        owner = np.repeat(np.arange(len(arrivals)), counts)
+        directions, delays, amplitude = (np.concatenate(column) for column in zip(*arrivals, strict=True))
+        starts = np.cumsum(counts) - counts
+        by_loudness = np.lexsort((-np.abs(amplitude), owner))  # per item, loudest first; ties in order
+        rank = np.arange(len(owner)) - starts[owner[by_loudness]]
+        strongest, rank = by_loudness[rank < PINNA_ARRIVALS], rank[rank < PINNA_ARRIVALS]
+        echo_delays, rho = head_angles(directions[strongest], headings[owner[strongest]]).pinna_echoes()
+        echo_owner = np.repeat(owner[strongest], len(rho))
+        rows = np.concatenate([owner, echo_owner])
+        echo_columns = (counts[owner[strongest]] + len(rho) * rank)[:, None] + np.arange(len(rho))
+        columns = np.concatenate([np.arange(len(owner)) - starts[owner], echo_columns.ravel()])
+        widths = counts + len(rho) * np.minimum(counts, PINNA_ARRIVALS)
+        padded = -(-widths.max() // _WIDTH_STEP) * _WIDTH_STEP
+        table = cls(np.zeros((len(arrivals), padded, 3)), np.zeros((len(arrivals), padded)),
+                    np.zeros((len(arrivals), padded)), np.minimum.reduceat(delays, starts), widths)
+        echo_directions = np.repeat(directions[strongest], len(rho), axis=0)
+        table.directions[rows, columns] = np.concatenate([directions, echo_directions])
+        table.delays[rows, columns] = np.concatenate([delays, (delays[strongest, None] + echo_delays).ravel()])
+        table.amplitude[rows, columns] = np.concatenate([amplitude, (amplitude[strongest, None] * rho).ravel()])
+        return table
+
+
+def early_responses(arrivals: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], headings: Sequence[int],
+                    length: int) -> np.ndarray:
+    """(k, 2, length) float32 binaural sums of discrete arrivals, left ear first: one per item of ``arrivals``,
+    at a head facing that item's heading.
+
+    An item is (directions, delays, amplitude): unit vectors (n, 3) from the head towards each arrival, delays
+    (n,) in seconds below ``length / SAMPLE_RATE`` (less the echoes' 0.4 ms) and pressures (n,). Each arrival
+    gets its ITD, head shadow per ear and, for the strongest of its item, the pinna echoes, on the shortest
+    FFT grid holding the item; items on one grid are rendered together, a few of similar length at a time.
     """
-    response = np.zeros((2, length))
-    if len(delays) == 0:
-        return response
-    directions, delays, amplitude = _with_pinna_echoes(directions, delays, amplitude, heading)
-    angles = head_angles(directions, heading)
-    start = max(int(delays.min() * SAMPLE_RATE) - EARLY_MARGIN, 0)
-    span = delays.max() * SAMPLE_RATE - start + 2 * EARLY_MARGIN
-    size = min(1 << int(np.ceil(np.log2(max(span, 1024)))), length)
-    start = min(start, length - size)
-    grid, spectra = _frequency_grid(size), []
-    for ear_axis, shift in ((-1.0, 0.5), (1.0, -0.5)):  # left, right
-        spectra.append(_ear_spectrum(grid, delays + shift * angles.itd - start / SAMPLE_RATE, amplitude,
-                                     angles.shadow_alpha(ear_axis)))
-    response[:, start : start + size] = scipy.fft.irfft(np.stack(spectra), n=size, axis=1)
-    return response
+    responses = np.zeros((len(arrivals), 2, length), dtype=np.float32)
+    heard = np.flatnonzero([len(item[1]) > 0 for item in arrivals])
+    if len(heard) == 0:
+        return responses
+    table = _ArrivalTable.of([arrivals[i] for i in heard], np.asarray(headings)[heard])
+    angles = head_angles(table.directions, np.asarray(headings)[heard, None])
+    starts = np.maximum((table.first_delay * SAMPLE_RATE).astype(int) - EARLY_MARGIN, 0)
+    spans = table.delays.max(axis=1) * SAMPLE_RATE - starts + 2 * EARLY_MARGIN
+    sizes = np.minimum(np.left_shift(1, np.ceil(np.log2(np.maximum(spans, 1024))).astype(int)), length)
+    starts = np.minimum(starts, length - sizes)
+    alpha = angles.shadow_alpha(_EARS[:, None, None]).transpose(1, 0, 2)  # (k, ear, width)
+    # Items are padded to a whole number of width steps, each its own: how BLAS splits a product's sums
+    # depends on their length, and a response must not depend on which others it is rendered with.
+    widths = -(-table.widths // _WIDTH_STEP) * _WIDTH_STEP
+    for size, width in sorted({*zip(sizes.tolist(), widths.tolist(), strict=True)}):
+        rows = np.flatnonzero((sizes == size) & (widths == width))
+        _render_on_grid(responses, heard[rows], table, rows, angles.itd, alpha, starts, size, width)
+    return responses
 
 
-def direction_filters(direction: np.ndarray, heading: int, size: int) -> np.ndarray:
-    """(2, size // 2 + 1) complex64 spectra of the two ears for sound from one unit ``direction``.
+def _render_on_grid(responses: np.ndarray, items: np.ndarray, table: _ArrivalTable, rows: np.ndarray,
+                    itd: np.ndarray, alpha: np.ndarray, starts: np.ndarray, size: int, width: int) -> None:
+    """Render ``rows`` of ``table``, ``width`` arrivals each (padding included), on the FFT grid of ``size``
+    into ``responses[items]``, at their ``starts``."""
+    ear_delays = (table.delays[rows, None, :width] + _ITD_SHARE[:, None] * itd[rows, None, :width]
+                  - starts[rows, None, None] / SAMPLE_RATE)
+    amplitude = np.repeat(table.amplitude[rows, :width], 2, axis=0)
+    spectra = _ear_spectra(_frequency_grid(size), ear_delays.reshape(-1, width), amplitude,
+                           alpha[rows, :, :width].reshape(-1, width))
+    waves = scipy.fft.irfft(spectra, n=size, axis=1).reshape(len(rows), 2, size)
+    for item, start, wave in zip(items, starts[rows], waves, strict=True):
+        responses[item, :, start : start + size] = wave
 
-    The same ITD, shadow and pinna as :func:`early_response`, on the rfft grid of ``size`` samples: the
-    filter a stream from that direction (e.g. the reverberation radiated by an opening) goes through.
-    The filters are smooth in frequency (their responses last under 2 ms), so they are evaluated on a
-    31.25 Hz grid and interpolated exactly through their 32 ms impulse responses.
+
+def direction_filters(directions: np.ndarray, heading: int | np.ndarray, size: int) -> np.ndarray:
+    """(m, 2, size // 2 + 1) complex64 spectra of the two ears for sound from each of ``directions`` (m, 3),
+    at a head facing ``heading`` (one for all, or one per direction).
+
+    The same ITD, shadow and pinna as :func:`early_responses`, on the rfft grid of ``size`` samples: the
+    filter a stream from that direction (e.g. the reverberation radiated by an opening) goes through,
+    evaluated on that grid. Both ears hear the sound and its pinna echoes (one sum of six delays), each
+    delayed by its half of the ITD (the right ear's phasor the conjugate of the left's) through its shadow.
     """
-    angles = head_angles(np.asarray(direction, dtype=float)[None], heading)
-    grid = _frequency_grid(_FILTER_GRID)
-    omega = 2 * np.pi * np.fft.rfftfreq(_FILTER_GRID, 1 / SAMPLE_RATE)
+    angles = head_angles(np.asarray(directions, dtype=float).reshape(-1, 3), heading)
+    grid = _frequency_grid(size)
     echo_delays, rho = angles.pinna_echoes()
-    pinna = 1.0 + (rho * np.exp(-1j * omega[:, None] * echo_delays[0])).sum(axis=1)
-    coarse = np.stack([grid.pole * (1 + angles.shadow_alpha(ear_axis)[0] * grid.zero) * pinna
-                       * np.exp(-1j * omega * shift * angles.itd[0]) for ear_axis, shift in ((-1.0, 0.5), (1.0, -0.5))])
-    # Band-limited interpolation: the short impulse responses, zero-padded around time 0 (the leading
-    # ear's negative delay stays at the circular end), transformed on the fine grid.
-    taps = scipy.fft.irfft(coarse, n=_FILTER_GRID, axis=1).astype(np.float32)
-    padded = np.zeros((2, size), dtype=np.float32)
-    half = _FILTER_GRID // 2
-    padded[:, :half], padded[:, size - half :] = taps[:, :half], taps[:, half:]
-    return scipy.fft.rfft(padded, axis=1).astype(np.complex64)
+    arrivals = np.column_stack([np.zeros(len(echo_delays)), echo_delays])  # (m, 6): the sound, then its echoes
+    weights = np.broadcast_to(np.r_[1.0, rho].astype(np.float32), (len(arrivals), 1, arrivals.shape[1]))
+    pinna = _delay_sums(grid, arrivals, weights)[:, 0]
+    unit = np.ones((len(arrivals), 1, 1), dtype=np.float32)
+    left_delay = _delay_sums(grid, _ITD_SHARE[0] * angles.itd[:, None], unit)[:, 0]
+    filters = np.empty((len(arrivals), 2, len(grid.pole)), dtype=np.complex64)
+    np.multiply(pinna, left_delay, out=filters[:, 0])
+    np.multiply(pinna, np.conjugate(left_delay, out=left_delay), out=filters[:, 1])
+    for ear, alpha in enumerate(angles.shadow_alpha(_EARS[:, None]).astype(np.float32)):
+        filters[:, ear] *= grid.pole + alpha[:, None] * grid.pole_zero
+    return filters
