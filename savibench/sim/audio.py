@@ -56,7 +56,7 @@ _N_FRAMES = 1 + WINDOW_SAMPLES // HOP_LENGTH  # 101 with centred frames
 _N_BINS = N_FFT // 2 + 1  # 257
 _TIME_BLOCKS = -(-_N_FRAMES // POOL)  # 26
 _FREQUENCY_BLOCKS = -(-_N_BINS // POOL)  # 65
-_CHUNK_EARS = 4
+_CHUNK_EARS = 8  # ears transformed at a time (4.7 MB of buffers): fastest of 2, 4, 8 and 16 here
 _ITEMS_CONVOLVED = 8  # items convolved at a time (2 MB of spectra at FFT size 32768): they stay in cache
 # RIR spectra cached per env of a batch: room for the four headings of an agent's node and of the
 # two nodes before it, to which an agent turning in place or stepping back returns.
