@@ -15,8 +15,9 @@ episode slot with a seeded generator (:class:`savibench.train.agent.LearnedAgent
 reads the spectrogram as log levels (:func:`savibench.train.encoders.audio_levels`).
 
 Shipped weights (``weights/chen-unheard-cpu.pt``, float16): seed 0 of ``savibench train --agent chen
---task unheard --preset cpu``; ``savibench eval --agent chen`` uses them when no --checkpoint is given.
-Its run (metrics, curves, resumable checkpoint) is ``leaderboards/runs/chen-unheard-cpu-s0``.
+--task unheard --preset cpu --steps 2000000`` on homes g4 with acoustics a2 (the plan's budget,
+``leaderboards/plan.toml``); ``savibench eval --agent chen`` uses them when no --checkpoint is given.
+Its run (metrics, resumable checkpoint) is ``leaderboards/runs/chen-unheard-cpu-g4a2-s0``.
 
     savibench train --agent chen --task unheard --preset cpu --out runs/chen
     savibench eval --agent chen --checkpoint runs/chen/best.pt --task unheard
