@@ -158,15 +158,16 @@ def test_reading_the_memory_in_length_groups_equals_attending_over_every_slot():
     masks[0], masks[5, 1], masks[9, 3], masks[12, 6] = 0, 0, 0, 0
     state = policy.initial_state(8)
     everything = policy.read_memory  # the reference: one group over all M slots, padding masked
-    from savibench.train.memory import memory_windows
+    from savibench.train.memory import joined_memory, memory_windows
 
     projected = {"memory": policy._project(state["memory"]), "valid": state["valid"]}
-    windows, valid, _ = memory_windows(projected, policy._project(policy.elements(inputs)), masks)
+    elements = policy._project(policy.elements(inputs))
+    windows, valid, _ = memory_windows(projected, elements, masks)
     fused = policy.fuse(windows, inputs["pose"]).flatten(0, 1)
     padding = ~valid.flatten(0, 1)
     encoded = policy.transformer.encoder(fused, src_key_padding_mask=padding)
     reference = policy.transformer.decoder(fused[:, -1:], encoded, memory_key_padding_mask=padding)[:, 0]
-    joined = torch.cat([projected["memory"], policy._project(policy.elements(inputs)).transpose(0, 1)], dim=1)
+    joined = joined_memory(projected["memory"], elements)
     grouped = everything(joined, valid.sum(-1), inputs["pose"], None).flatten(0, 1)
     assert len(valid.sum(-1).unique()) > 8  # windows of many lengths, in several groups
     torch.testing.assert_close(grouped, reference, atol=1e-5, rtol=1e-5)

@@ -23,7 +23,7 @@ pocketfft on batches of envs, on ``workers`` threads (default 1). Its results de
 thread count, nor on the arrays' alignment, nor on the batch an item is in, so a source gives the
 same spectrogram whatever the other envs hear. On some CPUs (seen on an AMD EPYC) MKL transforms a
 lone row by another code path than a batch of rows (6e-5 apart on a 32768-point rfft), so a lone row
-is transformed as a batch of two (:func:`_rows`). MKL sets every call up afresh, which costs a batch
+is transformed as a batch of two (:func:`_by_rows`). MKL sets every call up afresh, which costs a batch
 of one env more than pocketfft would (``savibench bench env`` shows both).
 
 RIRs are used whole. Ending them where their remaining energy falls below a threshold would shrink
@@ -84,28 +84,28 @@ def _fft_threads(workers: int) -> Iterator[object]:
             torch.set_num_threads(previous)
 
 
-def _rows(array: np.ndarray) -> tuple[np.ndarray, bool]:
-    """``array`` as rows for a batched FFT, a lone row doubled (so that MKL takes its batched path, as for
-    every other item), and whether it was."""
-    if array.size != array.shape[-1]:
-        return array, False
-    return np.broadcast_to(array.reshape(1, -1), (2, array.shape[-1])).copy(), True
+def _by_rows(array: np.ndarray, transform: Callable, workers: int) -> np.ndarray:
+    """``transform`` (a ``torch.fft`` function of a tensor) along the last axis of ``array`` on ``workers``
+    threads; a lone row is transformed doubled, so that MKL takes its batched path, as for every other item."""
+    lone = array.size == array.shape[-1]
+    rows = np.broadcast_to(array.reshape(1, -1), (2, array.shape[-1])).copy() if lone else array
+    with _fft_threads(workers) as torch:
+        result = transform(torch.from_numpy(rows)).numpy()
+    return result[:1].reshape(*array.shape[:-1], -1) if lone else result
 
 
 def _rfft(signal: np.ndarray, workers: int) -> np.ndarray:
     """Real FFT along the last axis of a writable float32 array: complex64."""
-    rows, lone = _rows(signal)
-    with _fft_threads(workers) as torch:
-        spectrum = torch.fft.rfft(torch.from_numpy(rows), dim=-1).numpy()
-    return spectrum[:1].reshape(*signal.shape[:-1], -1) if lone else spectrum
+    import torch
+
+    return _by_rows(signal, lambda rows: torch.fft.rfft(rows, dim=-1), workers)
 
 
 def _irfft(spectrum: np.ndarray, size: int, workers: int) -> np.ndarray:
     """Inverse of :func:`_rfft` for signals of ``size`` samples: float32."""
-    rows, lone = _rows(spectrum)
-    with _fft_threads(workers) as torch:
-        signal = torch.fft.irfft(torch.from_numpy(rows), n=size, dim=-1).numpy()
-    return signal[:1].reshape(*spectrum.shape[:-1], -1) if lone else signal
+    import torch
+
+    return _by_rows(spectrum, lambda rows: torch.fft.irfft(rows, n=size, dim=-1), workers)
 
 
 def spectrogram(audio: np.ndarray, workers: int = 1) -> np.ndarray:

@@ -170,6 +170,11 @@ def _ear_spectra(grid: _FrequencyGrid, delays: np.ndarray, amplitude: np.ndarray
     return grid.pole * (sums[:, 0] + grid.zero * sums[:, 1])
 
 
+def _padded_width(width: int | np.ndarray) -> int | np.ndarray:
+    """Arrivals per row rounded up to a whole number of :data:`_WIDTH_STEP`."""
+    return -(-width // _WIDTH_STEP) * _WIDTH_STEP
+
+
 _EARS = np.array([-1.0, 1.0])  # ear axes, left then right
 _ITD_SHARE = np.array([0.5, -0.5])  # share of the ITD each ear's arrival is delayed by
 
@@ -201,7 +206,7 @@ class _ArrivalTable:
         echo_columns = (counts[owner[strongest]] + len(rho) * rank)[:, None] + np.arange(len(rho))
         columns = np.concatenate([np.arange(len(owner)) - starts[owner], echo_columns.ravel()])
         widths = counts + len(rho) * np.minimum(counts, PINNA_ARRIVALS)
-        padded = -(-widths.max() // _WIDTH_STEP) * _WIDTH_STEP
+        padded = _padded_width(widths.max())
         table = cls(np.zeros((len(arrivals), padded, 3)), np.zeros((len(arrivals), padded)),
                     np.zeros((len(arrivals), padded)), np.minimum.reduceat(delays, starts), widths)
         echo_directions = np.repeat(directions[strongest], len(rho), axis=0)
@@ -234,7 +239,7 @@ def early_responses(arrivals: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]
     alpha = angles.shadow_alpha(_EARS[:, None, None]).transpose(1, 0, 2)  # (k, ear, width)
     # Items are padded to a whole number of width steps, each its own: how BLAS splits a product's sums
     # depends on their length, and a response must not depend on which others it is rendered with.
-    widths = -(-table.widths // _WIDTH_STEP) * _WIDTH_STEP
+    widths = _padded_width(table.widths)
     for size, width in sorted({*zip(sizes.tolist(), widths.tolist(), strict=True)}):
         rows = np.flatnonzero((sizes == size) & (widths == width))
         _render_on_grid(responses, heard[rows], table, rows, angles.itd, alpha, starts, size, width)

@@ -24,6 +24,12 @@ def empty_memory(num_envs: int, size: int, width: int, device: torch.device | No
             "valid": torch.zeros(num_envs, size, dtype=torch.bool, device=device)}
 
 
+def joined_memory(memory: torch.Tensor, elements: torch.Tensor) -> torch.Tensor:
+    """The memory (N, M, E) before a sequence followed by the sequence's elements (T, N, E): (N, M + T, E),
+    oldest first. Step t's window is ``joined[:, t + 1 : t + 1 + M]``."""
+    return torch.cat([memory, elements.transpose(0, 1)], dim=1)
+
+
 def memory_windows(state: dict[str, torch.Tensor], elements: torch.Tensor, masks: torch.Tensor
                    ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
     """Per-step memory windows of a sequence.
@@ -36,7 +42,7 @@ def memory_windows(state: dict[str, torch.Tensor], elements: torch.Tensor, masks
     memory, valid = state["memory"], state["valid"]
     size = memory.shape[1]
     steps, num_envs = masks.shape
-    joined = torch.cat([memory, elements.transpose(0, 1)], dim=1)  # (N, M + T, E), oldest first
+    joined = joined_memory(memory, elements)
     joined_valid = torch.cat([valid, torch.ones(num_envs, steps, dtype=torch.bool, device=valid.device)], dim=1)
     # Index (in `joined`) of the first element of the episode each step belongs to: the latest step <= t whose
     # mask is 0, else 0 (the episode continues from the state before the sequence).

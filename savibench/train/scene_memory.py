@@ -32,7 +32,7 @@ from savibench.errors import unknown
 from savibench.sim.semantics import CATEGORIES
 from savibench.train.descriptor import SpectrogramResNet
 from savibench.train.encoders import AudioEncoder, NetworkSizes, VisualEncoder, audio_levels
-from savibench.train.memory import empty_memory, memory_windows
+from savibench.train.memory import empty_memory, joined_memory, memory_windows
 from savibench.train.policy import (
     NUM_ACTIONS,
     PREVIOUS_ACTION,
@@ -214,7 +214,7 @@ class SceneMemoryPolicy(ActorCritic):
         elements = self.elements(inputs)
         memory = {"memory": state["memory"], "valid": state["valid"]}
         _, valid, next_memory = memory_windows(memory, elements, masks)
-        joined = torch.cat([self._project(memory["memory"]), self._project(elements).transpose(0, 1)], dim=1)
+        joined = joined_memory(self._project(memory["memory"]), self._project(elements))
         query, query_state, aux = self.query(inputs, state, masks)
         decoded = self.read_memory(joined, valid.sum(-1), inputs["pose"], query)
         return PolicyOutput(self.mask_stop(self.actor(decoded)), self.critic(decoded).squeeze(-1),
@@ -225,7 +225,7 @@ class SceneMemoryPolicy(ActorCritic):
         """The projected memory before a sequence followed by the sequence's own projected elements, ``joined``
         (N, M + T, d + 4); the number of valid slots of each step's window, ``lengths`` (T, N); poses (T, N, 4)
         and the query (T, N, d) or None -> the decoder's output (T, N, d). Step t's window is
-        ``joined[n, t + 1 : t + 1 + M]`` (:func:`~savibench.train.memory.memory_windows`).
+        ``joined[n, t + 1 : t + 1 + M]`` (:func:`~savibench.train.memory.joined_memory`).
 
         The valid slots of a window are always its last ones (the current episode's latest steps), so the
         padding is cut away: windows are sorted by length into :data:`LENGTH_GROUPS` groups, each gathered from
