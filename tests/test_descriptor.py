@@ -6,7 +6,13 @@ import pytest
 import torch
 
 from savibench.errors import SavibenchError
-from savibench.train.descriptor import BasicBlock, CategoryPredictor, LocationPredictor, SpectrogramResNet
+from savibench.train.descriptor import (
+    ROWS_PER_PASS,
+    BasicBlock,
+    CategoryPredictor,
+    LocationPredictor,
+    SpectrogramResNet,
+)
 
 
 def spectrograms(count: int) -> torch.Tensor:
@@ -29,6 +35,19 @@ def test_the_network_has_the_official_custom_resnet18_shape():
                                                                                   torch.nn.AdaptiveAvgPool2d))
     # no global pooling: the 128 x 9 x 4 map of a 65 x 26 spectrogram is flattened into the head
     assert net.head.in_features == 128 * 9 * 4
+
+
+def test_a_batch_larger_than_one_pass_gives_each_row_what_it_gives_alone_with_gradient():
+    torch.manual_seed(0)
+    net = SpectrogramResNet(2, 2, (8, 16, 32, 64))
+    batch = spectrograms(ROWS_PER_PASS + 3).requires_grad_(True)
+    out = net(batch)
+    alone = torch.cat([net(batch[i:i + 1]) for i in (0, ROWS_PER_PASS - 1, ROWS_PER_PASS, ROWS_PER_PASS + 2)])
+    torch.testing.assert_close(out[[0, ROWS_PER_PASS - 1, ROWS_PER_PASS, ROWS_PER_PASS + 2]], alone,
+                               rtol=1e-5, atol=1e-5)
+    out[-1].sum().backward()  # the last pass's row: its gradient reaches its own input and no other row's
+    assert batch.grad[-1].abs().sum() > 0 and batch.grad[:-1].abs().sum() == 0
+    assert all(p.grad is not None for p in net.parameters())
 
 
 def test_the_cpu_width_is_leaner_than_the_paper_width():

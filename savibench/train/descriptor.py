@@ -35,6 +35,11 @@ DESCRIPTOR_WIDTHS = {"paper": (16, 32, 64, 128), "cpu": (8, 16, 32, 64)}
 STAGE_STRIDES = (1, 2, 2, 2)
 BLOCKS_PER_STAGE = 2
 MAX_GROUPS = 16  # GroupNorm groups (SS uses 16; narrower layers get one group per channel)
+# Rows a ResNet pass takes at once. Larger batches are split: with 128 images of 64x64 a layer's activations stay
+# in this CPU's caches, and the forward plus backward of 1,024 RGB views costs 1.9 ms a view against 5.3 ms in one
+# pass (2.0 against 5.1 for depth, 1.5 against 3.1 for a spectrogram; 2 threads, AMD EPYC). Each row's result does
+# not depend on the others, so only the speed changes.
+ROWS_PER_PASS = 128
 
 
 def descriptor_widths(preset: str) -> tuple[int, ...]:
@@ -91,7 +96,9 @@ class SpectrogramResNet(nn.Module):
         # A fresh NCHW copy with standard strides: the permuted (channels-last strided) view, and even a
         # `.contiguous()` one of a 1-channel image (whose strides torch leaves odd, as size-1 dims do not count),
         # made torch 2.13's CPU convolution backward corrupt memory (a segfault or "double free").
-        return self.head(self.features(x.permute(0, 3, 1, 2).clone(memory_format=torch.contiguous_format)))
+        if len(x) <= ROWS_PER_PASS:
+            return self.head(self.features(x.permute(0, 3, 1, 2).clone(memory_format=torch.contiguous_format)))
+        return torch.cat([self(rows) for rows in x.split(ROWS_PER_PASS)])
 
 
 class LocationPredictor(nn.Module):
