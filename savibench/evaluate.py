@@ -33,7 +33,7 @@ from savibench.errors import SavibenchError, check_at_least
 from savibench.metrics import aggregate, episode_metrics
 from savibench.planning import stop_on_view_points
 from savibench.results import SCHEMA_VERSION, load_results, save_results
-from savibench.sim.presets import GENERATOR_VERSION
+from savibench.sim.acoustics import simulator_versions
 from savibench.sim.render import ray_backend
 
 _SAVE_EVERY_SECONDS = 5.0
@@ -81,8 +81,7 @@ def _header(config: EvalConfig, runtime: TaskRuntime, agent, plugin, episodes) -
         "split": runtime.split, "preset": runtime.task.preset,
         "dataset": {"episodes_hash": episodes_hash(episodes), "num_task_episodes": len(runtime.episodes),
                     "sound_bank": runtime.bank.source, "sound_bank_hash": runtime.bank.content_hash},
-        "simulator": {"generator_version": GENERATOR_VERSION, "acoustics_version": _acoustics_version(),
-                      "ray_backend": ray_backend()},
+        "simulator": {**simulator_versions(), "ray_backend": ray_backend()},
         "seed": config.seed, "perfect_stopping": config.perfect_stopping,
         **({"ablated_observations": sorted(config.ablated)} if config.ablated else {}),
         "privileged_keys": sorted(set(agent.privileged_keys) | ({"on_view_point"} if config.perfect_stopping
@@ -91,12 +90,6 @@ def _header(config: EvalConfig, runtime: TaskRuntime, agent, plugin, episodes) -
         "hardware": {"machine": platform.machine(), "processor": platform.processor() or platform.machine(),
                      "cpus": os.cpu_count(), "python": platform.python_version()},
     }
-
-
-def _acoustics_version() -> str:
-    from savibench.sim import acoustics
-
-    return str(getattr(acoustics, "ACOUSTICS_VERSION", "unknown"))
 
 
 _RESUME_KEYS = ("agent", "task", "split", "seed", "perfect_stopping", "dataset", "ablated_observations")

@@ -49,6 +49,9 @@ def test_the_descriptor_bench_scores_sounding_and_aggregated_steps_by_distance(c
                         lambda path: Constant(mean) if path == location else real_load(path))
     constant = bench.run_descriptor_bench(location, category, episodes=2, num_envs=2)
     assert constant["per_step"]["location_error_m"] == pytest.approx(constant["per_step"]["baseline_error_m"])
+    # ...and, through f_λ, exactly the aggregated baseline (not the per-step one, which re-reads it every step)
+    assert constant["aggregated"]["location_error_m"] == pytest.approx(constant["aggregated"]["baseline_error_m"])
+    assert r["aggregated_baseline"] == "f_λ"
     assert constant["per_step"]["steps"] == r["per_step"]["steps"]  # the same walk (the oracle is deterministic)
 
 

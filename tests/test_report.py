@@ -151,3 +151,12 @@ def test_claims_between_entries_that_ran_other_episodes_are_not_comparable(tmp_p
     assert "not comparable (the two entries ran different episodes" in against_chen
     against_random = next(line for line in rows if line.startswith("| SAVi above Random + perfect stopping (unheard)"))
     assert "not yet (no entry: random+perfect-stopping on unheard)" in against_random
+
+
+def test_a_descriptor_runs_homes_are_the_recorded_ones_else_its_folder_names():
+    from savibench.report.sections import homes_of
+
+    assert homes_of("runs/gan-unheard-cpu-g4a2-s0", {"simulator": {"generator_version": "g5"}}) == "g5"
+    assert homes_of("runs/gan-unheard-cpu-g4a2-s0/best.pt", {}) == "g4"  # homes g4 with acoustics a2
+    assert homes_of("runs/descriptor-category-g3-cpu-s0") == "g3"
+    assert homes_of("runs/descriptor-location-cpu-s0") == "not recorded"

@@ -14,6 +14,7 @@ import torch
 
 from savibench.data.audio_pairs import AudioPairsSpec, load_audio_pairs
 from savibench.errors import SavibenchError
+from savibench.sim.acoustics import simulator_versions
 from savibench.train.descriptor import DESCRIPTOR_WIDTHS
 from savibench.train.supervised import (
     CategoryObjective,
@@ -69,6 +70,7 @@ def test_training_reduces_the_train_loss_and_keeps_the_best_val_checkpoint(objec
     assert run["objective"] == objective.name and run["config"]["train"]["pairs"] == 64
     assert set(run["baseline"]) == ({"majority_accuracy", "chance_accuracy"} if objective.name == "category"
                                     else {"mean_loss", "mean_error_m"})
+    assert run["simulator"] == simulator_versions()  # which homes and acoustics the pairs came from
 
 
 def test_a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(pairs, tmp_path):

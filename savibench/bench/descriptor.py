@@ -9,9 +9,12 @@ location predictor f_D^L and the category predictor f_D^C (supervised checkpoint
 train``) predict on every sounding step; :class:`savibench.goal_estimate.GoalEstimate` aggregates them.
 
 Figures: *per step* is the raw prediction on sounding steps; *aggregated* is f_λ's estimate on every step
-after the first sound (silent ones included: that is what an agent carries). The baseline predicts the
-training pairs' mean offset (their dataset, named in the location checkpoint, when it is in the cache) on the same
-steps.
+after the first sound (silent ones included: that is what an agent carries). The baseline ignores the sound: it
+predicts the training pairs' mean offset (their dataset, named in the location checkpoint, when it is in the
+cache; else (0, 0), which that mean is up to sampling noise, since the pairs' headings are drawn uniformly from
+the four), per step on the same sounding steps, and *aggregated by the same f_λ* on the same steps after the
+first sound, so that both rows compare an estimate with one of the same kind that knows nothing. (Files written
+before ``aggregated_baseline`` was recorded compared the aggregated estimate with the per-step baseline.)
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from savibench.envs.runtime import TaskRuntime
 from savibench.errors import SavibenchError
 from savibench.evaluate import run_episodes
 from savibench.goal_estimate import GoalEstimate
+from savibench.sim.acoustics import simulator_versions
 from savibench.train.supervised import load_supervised_checkpoint, load_trained_module
 
 TRUTH = ("goal_vector", "category", "geodesic_distance", "sound_on")
@@ -36,17 +40,18 @@ DISTANCE_BINS = (0.0, 4.0, 8.0, 12.0, 16.0, 20.0, 30.0, np.inf)
 class _Recorder:
     """Wraps a walker agent: the walker acts; each step's descriptor inputs and the truth are recorded."""
 
-    def __init__(self, walker, location: torch.nn.Module, category: torch.nn.Module):
-        self.walker, self.location, self.category = walker, location, category
+    def __init__(self, walker, location: torch.nn.Module, category: torch.nn.Module, baseline: np.ndarray):
+        self.walker, self.location, self.category, self.baseline = walker, location, category, baseline
         self.name = walker.name
         self.observation_keys = tuple(dict.fromkeys((*walker.observation_keys, "spectrogram", "pose")))
         self.privileged_keys = tuple(dict.fromkeys((*walker.privileged_keys, *TRUTH)))
-        self.estimate = GoalEstimate()
+        self.estimate, self.baseline_estimate = GoalEstimate(), GoalEstimate()
         self.rows: list[dict[str, np.ndarray]] = []
 
     def begin_episode(self, env_index: int, seed: int) -> None:
         self.walker.begin_episode(env_index, seed)
         self.estimate.reset(env_index)
+        self.baseline_estimate.reset(env_index)
 
     @torch.inference_mode()
     def act(self, env_indices: list[int], observations: dict[str, np.ndarray], privileged: list[dict]) -> np.ndarray:
@@ -56,7 +61,9 @@ class _Recorder:
         sounding = np.array([bool(p["sound_on"]) for p in privileged])
         poses = np.asarray(observations["pose"], dtype=np.float64)
         self.estimate.update(env_indices, poses, sounding, offsets, logits)
+        self.baseline_estimate.update(env_indices, poses, sounding, np.broadcast_to(self.baseline, offsets.shape))
         self.rows.append({"offset": offsets, "aggregated": self.estimate.locations(env_indices, poses),
+                          "aggregated_baseline": self.baseline_estimate.locations(env_indices, poses),
                           "category": logits.argmax(1), "aggregated_category": self.estimate.categories(
                               env_indices).argmax(1), "heard": self.estimate.heard[np.asarray(env_indices)].copy(),
                           "sounding": sounding, "true_offset": np.array([p["goal_vector"][:2] for p in privileged]),
@@ -78,9 +85,11 @@ def train_mean_offset(location_checkpoint: str) -> tuple[np.ndarray, str]:
 
 
 def _scores(rows: dict[str, np.ndarray], mask: np.ndarray, predicted: str, category: str,
-            baseline: np.ndarray) -> dict[str, float]:
+            baseline: np.ndarray | str) -> dict[str, float]:
+    """Mean location error, the baseline's (a constant offset, or the name of a row holding it per step) and the
+    category accuracy over the ``mask``ed steps."""
     error = np.hypot(*(rows[predicted][mask] - rows["true_offset"][mask]).T)
-    base = np.hypot(*(baseline - rows["true_offset"][mask]).T)
+    base = np.hypot(*((rows[baseline][mask] if isinstance(baseline, str) else baseline) - rows["true_offset"][mask]).T)
     return {"steps": int(mask.sum()), "location_error_m": float(error.mean()) if mask.any() else float("nan"),
             "baseline_error_m": float(base.mean()) if mask.any() else float("nan"),
             "category_accuracy": float(np.mean(rows[category][mask] == rows["true_category"][mask]))
@@ -92,23 +101,24 @@ def run_descriptor_bench(location_checkpoint: str, category_checkpoint: str, tas
                          num_envs: int = 16) -> dict:
     """Walk ``episodes`` of ``task``'s ``split`` with ``walker``; the descriptor's figures (module docstring)."""
     location, category = load_trained_module(location_checkpoint), load_trained_module(category_checkpoint)
-    recorder = _Recorder(make_agent(get_plugin(walker).load()), location.float(), category.float())
+    baseline, baseline_name = train_mean_offset(location_checkpoint)
+    recorder = _Recorder(make_agent(get_plugin(walker).load()), location.float(), category.float(), baseline)
     runtime = TaskRuntime(task, split=split)
     records: list[dict] = []
     run_episodes(recorder, runtime, runtime.episodes[:episodes], seed, False, num_envs, records.append)
     rows = {key: np.concatenate([row[key] for row in recorder.rows]) for key in recorder.rows[0]}
-    baseline, baseline_name = train_mean_offset(location_checkpoint)
     sounding, heard = rows["sounding"], rows["heard"]
     bins = np.digitize(rows["distance"], DISTANCE_BINS[1:-1])
     by_distance = [{"from_m": DISTANCE_BINS[b], "to_m": DISTANCE_BINS[b + 1],
                     "per_step": _scores(rows, sounding & (bins == b), "offset", "category", baseline),
-                    "aggregated": _scores(rows, heard & (bins == b), "aggregated", "aggregated_category", baseline)}
+                    "aggregated": _scores(rows, heard & (bins == b), "aggregated", "aggregated_category",
+                                          "aggregated_baseline")}
                    for b in range(len(DISTANCE_BINS) - 1)]
-    return {"task": task, "split": split, "episodes": len(records), "walker": walker,
+    return {"task": task, "split": split, "episodes": len(records), "walker": walker, "simulator": simulator_versions(),
             "location_checkpoint": str(location_checkpoint), "category_checkpoint": str(category_checkpoint),
-            "baseline": baseline_name, "baseline_offset": baseline.tolist(),
+            "baseline": baseline_name, "baseline_offset": baseline.tolist(), "aggregated_baseline": "f_λ",
             "per_step": _scores(rows, sounding, "offset", "category", baseline),
-            "aggregated": _scores(rows, heard, "aggregated", "aggregated_category", baseline),
+            "aggregated": _scores(rows, heard, "aggregated", "aggregated_category", "aggregated_baseline"),
             "by_distance": by_distance}
 
 
@@ -124,7 +134,10 @@ def plot_descriptor(result: dict, out: Path) -> Path:
         left.plot(centres, [b[kind]["location_error_m"] for b in result["by_distance"]], style, label=kind)
         right.plot(centres, [b[kind]["category_accuracy"] * 100 for b in result["by_distance"]], style, label=kind)
     left.plot(centres, [b["per_step"]["baseline_error_m"] for b in result["by_distance"]], "k--",
-              label=result["baseline"])
+              label=f"baseline: {result['baseline']}")
+    if result.get("aggregated_baseline"):
+        left.plot(centres, [b["aggregated"]["baseline_error_m"] for b in result["by_distance"]], "k:",
+                  label="baseline aggregated by f_λ")
     left.set(xlabel="geodesic distance to the goal (m)", ylabel="location error (m)")
     right.set(xlabel="geodesic distance to the goal (m)", ylabel="category accuracy (%)")
     left.legend()

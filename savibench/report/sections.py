@@ -75,11 +75,16 @@ def silence_section(sources: Sources) -> tuple[list[str], list[Figure]]:
 
 
 # --- goal descriptor ----------------------------------------------------------------------------
-_HOMES = re.compile(r"-(g\d+)(?:-|$)")
+_HOMES = re.compile(r"-(g\d+)(?:a\d+)?(?:-|$)")
 
 
-def homes_from_path(path: str | Path) -> str:
-    """The homes' generator named in a run folder's name (``descriptor-category-g3-cpu-s0``), else 'not recorded'."""
+def homes_of(path: str | Path, record: dict | None = None) -> str:
+    """The homes' generator a run or bench file ``record`` names (``simulator.generator_version``), else the one in
+    its folder's name (``descriptor-category-g3-cpu-s0``, ``gan-unheard-cpu-g4a2-s0``; older files), else
+    'not recorded'."""
+    recorded = (record or {}).get("simulator", {}).get("generator_version")
+    if recorded:
+        return recorded
     found = [m.group(1) for part in Path(path).parts if (m := _HOMES.search(part))]
     return found[-1] if found else "not recorded"
 
@@ -103,7 +108,7 @@ def _offline_row(sources: Sources, run: Path, config: dict) -> list[str] | None:
         score = f"{best['val_accuracy']:.1%}"
         against = f"{baseline['majority_accuracy']:.1%} (majority)" if "majority_accuracy" in baseline else "-"
     train, val = config["config"]["train"], config["config"]["val"]
-    return [f"`{run.relative_to(sources.root).as_posix()}`", objective, homes_from_path(run),
+    return [f"`{run.relative_to(sources.root).as_posix()}`", objective, homes_of(run, config),
             f"{train['pairs']:,} / {val['pairs']:,}", f"{best['epoch']} of {config['config']['epochs']}", score,
             against]
 
@@ -129,15 +134,17 @@ def _bench_files(sources: Sources) -> list[tuple[Path, dict]]:
 def _bench_rows(sources: Sources, path: Path, result: dict) -> list[list[str]]:
     where = f"`{path.relative_to(sources.root).as_posix()}`"
     walked = f"{result['task']} {result['split']}, {result['episodes']} episodes by {result['walker']}"
-    homes = homes_from_path(result["location_checkpoint"])
+    homes = homes_of(result["location_checkpoint"], result)
+    old_baseline = " (not aggregated)" if not result.get("aggregated_baseline") else ""
     return [[where if kind == "per_step" else "", homes, walked if kind == "per_step" else "", label,
              f"{result[kind]['steps']:,}", f"{result[kind]['location_error_m']:.2f}",
-             f"{result[kind]['baseline_error_m']:.2f}", f"{result[kind]['category_accuracy']:.1%}"]
+             f"{result[kind]['baseline_error_m']:.2f}" + (old_baseline if kind == "aggregated" else ""),
+             f"{result[kind]['category_accuracy']:.1%}"]
             for kind, label in (("per_step", "without (per sounding step)"), ("aggregated", "with f_λ"))]
 
 
 def _missing_bench(offline: list[tuple[Path, dict]], sources: Sources) -> str:
-    current = {c["objective"]: run for run, c in offline if homes_from_path(run) == GENERATOR_VERSION}
+    current = {c["objective"]: run for run, c in offline if homes_of(run, c) == GENERATOR_VERSION}
     if set(current) != {"location", "category"}:
         return (f"No `savibench bench descriptor` output made on homes {GENERATOR_VERSION} is committed, nor both "
                 f"predictors trained on them; train them with `savibench data train`, then run the command below.")
@@ -145,8 +152,7 @@ def _missing_bench(offline: list[tuple[Path, dict]], sources: Sources) -> str:
     folder = f"leaderboards/runs/descriptor-bench-{GENERATOR_VERSION}-cpu"
     return (f"No `savibench bench descriptor` output made on homes {GENERATOR_VERSION} is committed. To add it, run "
             f"`savibench bench descriptor --location {location}/best.pt --category {category}/best.pt --episodes 200 "
-            f"--json {folder}/bench-unheard-test.json --out {folder}/bench-unheard-test.png` and commit both files "
-            "(the folder's name carries the homes' version, which the JSON does not record).")
+            f"--json {folder}/bench-unheard-test.json --out {folder}/bench-unheard-test.png` and commit both files.")
 
 
 def descriptor_section(sources: Sources) -> tuple[list[str], list[Figure]]:
@@ -156,29 +162,32 @@ def descriptor_section(sources: Sources) -> tuple[list[str], list[Figure]]:
     lines = ["## Goal descriptor accuracy", "",
              "Offline: the location and category predictors trained on `savibench data audio` pairs "
              "(`savibench data train`), scored on the val split's pairs at their best epoch. The homes' version is "
-             "read from the run folder's name (the run files do not record it).", "",
+             "the one the run file records, else (older runs) the one in the run folder's name.", "",
              *markdown_table(("Run", "Module", "Homes", "Train / val pairs", "Best epoch", "Val score", "Baseline"),
                              rows), ""]
     benches = _bench_files(sources)
     lines += ["As an agent walks test episodes (`savibench bench descriptor`): location error and category "
               "accuracy per sounding step (the paper's 'without aggregation') and of f_λ's estimate on every step "
-              "after the first sound ('with aggregation'), against a predictor of the train pairs' mean offset. "
+              "after the first sound ('with aggregation'), against a baseline that ignores the sound and predicts the "
+              "train pairs' mean offset ((0, 0) up to noise, as their headings are uniform), on the same steps and, "
+              "for 'with f_λ', aggregated by the same f_λ (older files compared it with the per-step baseline: "
+              "'not aggregated'). "
               f"*Paper* rows: {DESCRIPTOR_ACCURACY.source}.", ""]
     table = [row for path, result in benches for row in _bench_rows(sources, path, result)]
     table += [["*paper*", "Matterport3D", "", f"*{name}*", "", f"*{values[0]:.1f}*", "", f"*{values[1]:.1f} %*"]
               for name, values in DESCRIPTOR_ACCURACY.rows.items()]
     lines += [*markdown_table(("Measured by", "Homes", "Walked", "Aggregation", "Steps", "Location error (m)",
-                               "Train-mean baseline (m)", "Category accuracy"), table), ""]
-    if not any(homes_from_path(result["location_checkpoint"]) == GENERATOR_VERSION for _, result in benches):
+                               "Baseline (m)", "Category accuracy"), table), ""]
+    if not any(homes_of(result["location_checkpoint"], result) == GENERATOR_VERSION for _, result in benches):
         lines += [_missing_bench(offline, sources), ""]
     figures = []
     for path, result in benches:
-        name = f"descriptor_{homes_from_path(result['location_checkpoint'])}_{result['task']}_{result['split']}.png"
+        name = f"descriptor_{homes_of(result['location_checkpoint'], result)}_{result['task']}_{result['split']}.png"
         figures.append(Figure(name, lambda out, result=result: _plot_descriptor(result, out)))
         where = path.relative_to(sources.root).as_posix()
         lines += [f"![goal descriptor against distance, {where}](figures/{name})", "",
                   f"*Location error and category accuracy against the geodesic distance to the goal, homes "
-                  f"{homes_from_path(result['location_checkpoint'])}, from `{where}`.*", ""]
+                  f"{homes_of(result['location_checkpoint'], result)}, from `{where}`.*", ""]
     return lines, figures
 
 

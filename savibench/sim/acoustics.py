@@ -80,12 +80,20 @@ from savibench.sim.materials import (
     surface_absorption,
     table_key,
 )
+from savibench.sim.presets import GENERATOR_VERSION
 from savibench.sim.types import EAR_HEIGHT, Doorway, Room, SceneObject
 
 if TYPE_CHECKING:
     from savibench.sim.scene import Scene
 
 ACOUSTICS_VERSION = "a2"
+
+
+def simulator_versions() -> dict[str, str]:
+    """The versions of the homes' generator and of these acoustics, as results and run files record them."""
+    return {"generator_version": GENERATOR_VERSION, "acoustics_version": ACOUSTICS_VERSION}
+
+
 # 1 s: the longest mid-band Eyring T60 of generated rooms (tiled kitchens, bathrooms) is about 1.4 s, and T20 needs
 # the decay down to -25 dB (0.42 T60) while truncating the Schroeder integral still costs nothing
 # there; test rooms up to T60 = 1.7 s keep the bias below 5%.

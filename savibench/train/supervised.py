@@ -38,6 +38,7 @@ from torch import nn
 
 from savibench.data.audio_pairs import AudioPairs
 from savibench.errors import SavibenchError, unknown
+from savibench.sim.acoustics import simulator_versions
 from savibench.sim.cache import atomic_write_bytes
 from savibench.sim.semantics import CATEGORIES
 from savibench.train import BEST_NAME, CHECKPOINT_NAME, METRICS_FILE, RUN_FILE
@@ -243,7 +244,7 @@ def train_supervised(objective: SupervisedObjective, train_data: AudioPairs, val
         if (out_dir / CHECKPOINT_NAME).exists():
             raise SavibenchError(f"{out_dir} already holds a run; pass --resume to continue it or another --out.")
         run = {"objective": objective.name, "config": {**asdict(config), **specs},
-               "baseline": objective.baseline(train_data, val_data)}
+               "baseline": objective.baseline(train_data, val_data), "simulator": simulator_versions()}
         atomic_write_bytes(out_dir / RUN_FILE, json.dumps(run, indent=1).encode())
         atomic_write_bytes(out_dir / METRICS_FILE, b"")
     records = []
