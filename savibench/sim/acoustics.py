@@ -65,7 +65,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pyroomacoustics as pra
 import scipy.fft
-import scipy.integrate
 from scipy.sparse.csgraph import shortest_path
 
 from savibench.errors import SavibenchError
@@ -244,8 +243,10 @@ def _shortest_crossings(start: np.ndarray, end: np.ndarray, doors: list[Doorway]
 
     Coordinate descent on a convex problem: each point moves to its exact minimiser given its
     neighbours (the straight line to one neighbour mirrored across the wall), clipped to the opening.
+    In Python floats: a chain has a few points, for which array operations cost more than the arithmetic.
     """
-    points = np.array([door.center for door in doors], dtype=float)
+    points = [[float(value) for value in door.center] for door in doors]
+    start, end = [float(value) for value in start], [float(value) for value in end]
     for _ in range(50):
         moved = 0.0
         for k, door in enumerate(doors):
@@ -257,10 +258,10 @@ def _shortest_crossings(start: np.ndarray, end: np.ndarray, doors: list[Doorway]
             share = gaps[0] / sum(gaps) if sum(gaps) > 1e-12 else 0.5
             lo, hi = door.center[along] - door.width / 2, door.center[along] + door.width / 2
             target = min(max(before[along] + (after[along] - before[along]) * share, lo), hi)
-            moved, points[k, along] = max(moved, abs(target - points[k, along])), target
+            moved, points[k][along] = max(moved, abs(target - points[k][along])), target
         if moved < 1e-7:
             break
-    return points
+    return np.array(points)
 
 
 def _bend_degrees(incoming: np.ndarray, outgoing: np.ndarray) -> np.ndarray:
@@ -279,6 +280,16 @@ def _unit_tail_energy(inside: np.ndarray, pre_distance: float, room: RoomAcousti
     spread = (inside / np.maximum(inside + pre_distance, MIN_DISTANCE)) ** 2
     t60 = room.mid_t60 if t60 is None else t60
     return 4 * np.pi / room.volume * spread * np.exp(-13.8 * inside / (SPEED_OF_SOUND * t60))
+
+
+_SPAN_SHARES = np.linspace(0.0, 1.0, 9)  # where the tail's energy is sampled over the matched span
+
+
+def _span_tail_energy(begin: float, end: float, pre_distance: float, room: RoomAcoustics) -> float:
+    """Statistical late energy between ``begin`` and ``end`` metres into the room: the trapezoid rule
+    over 9 points of :func:`_unit_tail_energy`."""
+    energy = _unit_tail_energy(begin + (end - begin) * _SPAN_SHARES, pre_distance, room)
+    return float((end - begin) / (len(energy) - 1) * (energy.sum() - 0.5 * (energy[0] + energy[-1])))
 
 
 def _solid_angle(door: Doorway, receiver: np.ndarray) -> float:
@@ -455,17 +466,19 @@ class SceneAcoustics:
                         room: Room) -> _Emitter:
         """The virtual source at the last opening of ``chain``; heights vary linearly along the path."""
         plan = np.vstack([source[:2], _shortest_crossings(source[:2], receiver[:2], chain), receiver[:2]])
-        travelled = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(plan, axis=0), axis=1))]
+        steps = np.diff(plan, axis=0)
+        travelled = np.r_[0.0, np.cumsum(np.hypot(steps[:, 0], steps[:, 1]))]
         heights = source[2] + (receiver[2] - source[2]) * travelled / max(travelled[-1], 1e-9)
         points = np.column_stack([plan, heights])
         points[1:-1, 2] = np.minimum(points[1:-1, 2], [door.height for door in chain])
         legs = np.diff(points, axis=0)
-        legs /= np.maximum(np.linalg.norm(legs, axis=1, keepdims=True), 1e-12)
+        lengths = np.sqrt(np.einsum("ij,ij->i", legs, legs))
+        legs /= np.maximum(lengths, 1e-12)[:, None]
         along = 0 if chain[-1].axis == 0 else 1
         low, high = room.bounds[1 - along], room.bounds[3 - along]
         line = chain[-1].center[1 - along]
         wall = 2 * (1 - along) + int(abs(line - low) > abs(line - high))
-        pre = float(np.linalg.norm(np.diff(points[:-1], axis=0), axis=1).sum())
+        pre = float(lengths[:-1].sum())  # the legs up to the last opening
         loss = DIFFRACTION_DB_PER_DEGREE * float(_bend_degrees(legs[:-2], legs[1:-1]).sum())
         return _Emitter(points[-2], pre, loss, wall, legs[-2])
 
@@ -475,7 +488,7 @@ class SceneAcoustics:
         then the emitter's hand-over distance and the tail level that continues its images."""
         images = room.image_sign * (emitter.position - room.origin) + room.image_offset
         towards = images - (receiver - room.origin)
-        distance = np.maximum(np.linalg.norm(towards, axis=1), MIN_DISTANCE)
+        distance = np.maximum(np.sqrt(np.einsum("ij,ij->i", towards, towards)), MIN_DISTANCE)
         beyond = room.image_order > room.max_order
         rendered = ~beyond & room.wall_keep[:, emitter.wall] if emitter.wall >= 0 else ~beyond
         first = distance[rendered].min()
@@ -491,8 +504,7 @@ class SceneAcoustics:
         # The tail carries on at the level of the images just before the hand-over (the first
         # arrival excluded), so diffraction, half-space radiation and long rooms need no extra model.
         matched = distance > max(handover - MATCH_DISTANCE, first + 0.5)
-        span = np.linspace(max(handover - MATCH_DISTANCE, first + 0.5), handover, 9)
-        expected = scipy.integrate.trapezoid(_unit_tail_energy(span, emitter.pre_distance, room), span)
+        expected = _span_tail_energy(max(handover - MATCH_DISTANCE, first + 0.5), handover, emitter.pre_distance, room)
         tail_gain = float((amplitude[matched] ** 2).sum() / expected) if expected > 0 else 0.0
         fade = np.clip((distance - handover) / CROSSFADE_DISTANCE + 1.0, 0.0, 1.0)
         return directions, path / SPEED_OF_SOUND, amplitude * np.cos(np.pi / 2 * fade), handover, tail_gain
@@ -532,7 +544,7 @@ class SceneAcoustics:
 
     def _opening_stream(self, opening: _Opening, receiver: np.ndarray, key: tuple) -> tuple[np.ndarray, np.ndarray]:
         """The far room's reverberation radiated by an opening towards ``receiver``: the unit direction (3,)
-        it arrives from and the rfft (RIR_LENGTH // 2 + 1,) of its pressure, before the head.
+        it arrives from and its pressure (RIR_LENGTH,) float32, before the head.
 
         The opening is a window onto the far room's diffuse field, of which it passes the share
         Omega / 4 pi, Omega the solid angle it subtends at the listener. Per metre of path d that field
@@ -558,20 +570,38 @@ class SceneAcoustics:
         pressure[first:] = level.astype(np.float32) @ (noise * _band_decay(0.5 * rate)[:, first:])
         rising = (_TRAVELLED[first:onset_end] - distance - opening.delay_distance) / _STREAM_ONSET
         pressure[first:onset_end] *= np.sin(np.pi / 2 * rising)
-        return aim / max(distance, 1e-9), scipy.fft.rfft(pressure)  # complex64, as pressure is float32
+        return aim / max(distance, 1e-9), pressure
 
-    def _propagation(self, source: np.ndarray, source_room: int, path_key: tuple, node: int) -> tuple:
-        """Arrivals from a source to a node's ears, the rendered late tail and the openings' streams: shared
-        by the four headings, LRU-cached.
+    def _propagations(self, items: Sequence[tuple[tuple, np.ndarray, int]]) -> list[tuple]:
+        """Arrivals from a source to a node's ears, the rendered late tail and the openings' streams (direction,
+        rfft), for each (path key, source, source room) of ``items``: shared by the four headings, LRU-cached.
 
         Only the binaural rendering of the arrivals and streams depends on the heading, so a turn in
-        place reuses the geometry and the diffuse tail.
+        place reuses the geometry and the diffuse tail. The streams of the paths not cached are transformed
+        in one FFT (a row's transform does not depend on the others).
         """
-        if path_key in self._paths:
-            self._paths.move_to_end(path_key)
-            return self._paths[path_key]
-        receiver = self.scene.node_positions[node] + np.array([0.0, 0.0, EAR_HEIGHT])
-        listener = int(self.scene.node_room[node])
+        found: dict[tuple, tuple] = {}
+        fresh: dict[tuple, tuple] = {}
+        for path_key, source, source_room in items:
+            if path_key in found or path_key in fresh:
+                continue
+            if path_key in self._paths:
+                self._paths.move_to_end(path_key)
+                found[path_key] = self._paths[path_key]
+            else:
+                fresh[path_key] = self._propagated(source, source_room, path_key)
+        pressures = [pressure for _, _, streams in fresh.values() for _, pressure in streams]
+        spectra = iter(scipy.fft.rfft(np.stack(pressures)) if pressures else ())  # complex64: pressures are float32
+        for path_key, (arrivals, tail, streams) in fresh.items():
+            found[path_key] = self._paths[path_key] = (arrivals, tail, [(aim, next(spectra)) for aim, _ in streams])
+            if len(self._paths) > RIR_CACHE_SIZE:
+                self._paths.popitem(last=False)
+        return [found[path_key] for path_key, _, _ in items]
+
+    def _propagated(self, source: np.ndarray, source_room: int, path_key: tuple) -> tuple:
+        """A path of :meth:`_propagations` newly computed, its streams' pressures not yet transformed."""
+        receiver = self.scene.node_positions[path_key[-1]] + np.array([0.0, 0.0, EAR_HEIGHT])
+        listener = int(self.scene.node_room[path_key[-1]])
         room = self.rooms[self._room_index[listener]]
         emitters = self._emitters(source, source_room, receiver, listener)
         arrivals = [self._arrivals(emitter, receiver, room) for emitter in emitters]
@@ -580,11 +610,7 @@ class SceneAcoustics:
         tail = self._tail(envelope, path_key) if arrivals else None
         streams = [self._opening_stream(emitter.opening, receiver, path_key) for emitter in emitters
                    if emitter.opening is not None]
-        paths = (arrivals, tail, streams)
-        self._paths[path_key] = paths
-        if len(self._paths) > RIR_CACHE_SIZE:
-            self._paths.popitem(last=False)
-        return paths
+        return arrivals, tail, streams
 
     def rir(self, source_xyz: object, node: int, heading: int) -> np.ndarray:
         """Binaural RIR (2, RIR_LENGTH) float32 at 16 kHz, left ear in row 0; read-only, LRU-cached.
@@ -620,7 +646,7 @@ class SceneAcoustics:
     def _render(self, missing: list[tuple[tuple, np.ndarray, int]]) -> list[np.ndarray]:
         """Read-only RIRs for (key, source, source room) items: the early arrivals and the openings' streams
         through the head of every item at once, plus each item's diffuse tail."""
-        paths = [self._propagation(source, source_room, key[:-1], key[-2]) for key, source, source_room in missing]
+        paths = self._propagations([(key[:-1], source, source_room) for key, source, source_room in missing])
         headings = np.array([key[-1] for key, _, _ in missing], dtype=int)
         responses = early_responses([self._audible(arrivals) for arrivals, _, _ in paths], headings, RIR_LENGTH)
         for response, (arrivals, tail, _) in zip(responses, paths, strict=True):
