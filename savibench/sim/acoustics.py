@@ -133,20 +133,25 @@ class RoomAcoustics:
     image_order: np.ndarray  # (n,) number of reflections, up to max_order + 1
     wall_keep: np.ndarray  # (n, 4) bool
 
-    @property
+    @functools.cached_property
     def volume(self) -> float:
         """Air volume in m^3."""
         return float(np.prod(self.dims))
 
-    @property
+    @functools.cached_property
     def mid_t60(self) -> float:
         """Reverberation time in s at mid band: the mean of the 500 Hz and 1 kHz bands."""
         return float(self.t60[list(MID_BANDS)].mean())
 
-    @property
+    @functools.cached_property
     def absorption_area(self) -> np.ndarray:
         """(7,) equivalent absorption area in m^2 per band, Sabine's 0.161 V / T60 of the band."""
         return 0.161 * self.volume / self.t60
+
+    @functools.cached_property
+    def beyond(self) -> np.ndarray:
+        """(n,) bool: the images above ``max_order``, which only tell how far the rendered set is complete."""
+        return self.image_order > self.max_order
 
 
 def _pra_images(dims: np.ndarray, order: int, source: np.ndarray,
@@ -489,7 +494,7 @@ class SceneAcoustics:
         images = room.image_sign * (emitter.position - room.origin) + room.image_offset
         towards = images - (receiver - room.origin)
         distance = np.maximum(np.sqrt(np.einsum("ij,ij->i", towards, towards)), MIN_DISTANCE)
-        beyond = room.image_order > room.max_order
+        beyond = room.beyond
         rendered = ~beyond & room.wall_keep[:, emitter.wall] if emitter.wall >= 0 else ~beyond
         first = distance[rendered].min()
         handover = min(max(room.handover_distance, first + EARLY_SPAN), distance[beyond].min())
@@ -531,8 +536,11 @@ class SceneAcoustics:
             shape *= gain * 4 * np.pi / room.volume * (SPEED_OF_SOUND / SAMPLE_RATE)
             shape[: end - begin] *= np.sin(np.pi / 2 * (_TRAVELLED[begin:end] - fade_from) / CROSSFADE_DISTANCE) ** 2
         pre = np.array([emitter.pre_distance for emitter in emitters])
-        # Broadcast, not a matrix product: BLAS takes ten times longer over one emitter.
-        weights = (np.exp(np.outer(rate, pre)).astype(np.float32)[:, :, None] * shapes).sum(axis=1)
+        # Broadcast and summed in order, not a matrix product: BLAS takes ten times longer over one emitter.
+        factors = np.exp(np.outer(rate, pre)).astype(np.float32)
+        weights = factors[:, :1] * shapes[0]
+        for row in range(1, len(emitters)):
+            weights += factors[:, row : row + 1] * shapes[row]
         weights *= _band_decay(rate)
         return np.sqrt(weights, out=weights)
 
@@ -605,9 +613,10 @@ class SceneAcoustics:
         room = self.rooms[self._room_index[listener]]
         emitters = self._emitters(source, source_room, receiver, listener)
         arrivals = [self._arrivals(emitter, receiver, room) for emitter in emitters]
-        envelope = self._tail_envelope(emitters, [a[3] for a in arrivals], [a[4] for a in arrivals], room)
-        # The diffuse tail does not depend on where the head faces: one rendering serves the four headings.
-        tail = self._tail(envelope, path_key) if arrivals else None
+        tail = None
+        if arrivals:  # the diffuse tail does not depend on where the head faces: it serves the four headings
+            envelope = self._tail_envelope(emitters, [a[3] for a in arrivals], [a[4] for a in arrivals], room)
+            tail = self._tail(envelope, path_key)
         streams = [self._opening_stream(emitter.opening, receiver, path_key) for emitter in emitters
                    if emitter.opening is not None]
         return arrivals, tail, streams
