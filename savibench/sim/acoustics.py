@@ -586,7 +586,8 @@ class SceneAcoustics:
 
         Only the binaural rendering of the arrivals and streams depends on the heading, so a turn in
         place reuses the geometry and the diffuse tail. The streams of the paths not cached are transformed
-        in one FFT (a row's transform does not depend on the others).
+        in one FFT (a row's transform does not depend on the others), each row then copied out so that the
+        LRU keeps the spectra one by one, not whole batches.
         """
         found: dict[tuple, tuple] = {}
         fresh: dict[tuple, tuple] = {}
@@ -601,7 +602,8 @@ class SceneAcoustics:
         pressures = [pressure for _, _, streams in fresh.values() for _, pressure in streams]
         spectra = iter(scipy.fft.rfft(np.stack(pressures)) if pressures else ())  # complex64: pressures are float32
         for path_key, (arrivals, tail, streams) in fresh.items():
-            found[path_key] = self._paths[path_key] = (arrivals, tail, [(aim, next(spectra)) for aim, _ in streams])
+            found[path_key] = self._paths[path_key] = (arrivals, tail,
+                                                       [(aim, next(spectra).copy()) for aim, _ in streams])
             if len(self._paths) > RIR_CACHE_SIZE:
                 self._paths.popitem(last=False)
         return [found[path_key] for path_key, _, _ in items]
