@@ -548,7 +548,11 @@ class SceneAcoustics:
         """(2, RIR_LENGTH) late reverberation: scene-fixed noise bands at an offset drawn from ``key``,
         each under its band's ``envelope`` row."""
         start = zlib.crc32(repr(key).encode()) % RIR_LENGTH
-        return np.einsum("bet,bt->et", self._band_noise[:, :, start : start + RIR_LENGTH], envelope)
+        noise = self._band_noise[:, :, start : start + RIR_LENGTH]
+        tail = noise[0] * envelope[0]  # band by band: faster here than einsum's strided sum over the bands
+        for band in range(1, len(envelope)):
+            tail += noise[band] * envelope[band]
+        return tail
 
     def _opening_stream(self, opening: _Opening, receiver: np.ndarray, key: tuple) -> tuple[np.ndarray, np.ndarray]:
         """The far room's reverberation radiated by an opening towards ``receiver``: the unit direction (3,)
