@@ -266,20 +266,16 @@ def direction_filters(directions: np.ndarray, heading: int | np.ndarray, size: i
 
     The same ITD, shadow and pinna as :func:`early_responses`, on the rfft grid of ``size`` samples: the
     filter a stream from that direction (e.g. the reverberation radiated by an opening) goes through,
-    evaluated on that grid. Both ears hear the sound and its pinna echoes (one sum of six delays), each
-    delayed by its half of the ITD (the right ear's phasor the conjugate of the left's) through its shadow.
+    evaluated on that grid. Each ear hears the sound and its pinna echoes delayed by its half of the ITD
+    (one sum of six delays per ear) through its shadow.
     """
     angles = head_angles(np.asarray(directions, dtype=float).reshape(-1, 3), heading)
     grid = _frequency_grid(size)
     echo_delays, rho = angles.pinna_echoes()
     arrivals = np.column_stack([np.zeros(len(echo_delays)), echo_delays])  # (m, 6): the sound, then its echoes
-    weights = np.broadcast_to(np.r_[1.0, rho].astype(np.float32), (len(arrivals), 1, arrivals.shape[1]))
-    pinna = _delay_sums(grid, arrivals, weights)[:, 0]
-    unit = np.ones((len(arrivals), 1, 1), dtype=np.float32)
-    left_delay = _delay_sums(grid, _ITD_SHARE[0] * angles.itd[:, None], unit)[:, 0]
-    filters = np.empty((len(arrivals), 2, len(grid.pole)), dtype=np.complex64)
-    np.multiply(pinna, left_delay, out=filters[:, 0])
-    np.multiply(pinna, np.conjugate(left_delay, out=left_delay), out=filters[:, 1])
+    ear_delays = arrivals[:, None, :] + (_ITD_SHARE[:, None] * angles.itd)[..., None].transpose(1, 0, 2)
+    weights = np.broadcast_to(np.r_[1.0, rho].astype(np.float32), (2 * len(arrivals), 1, arrivals.shape[1]))
+    filters = _delay_sums(grid, ear_delays.reshape(-1, arrivals.shape[1]), weights).reshape(len(arrivals), 2, -1)
     for ear, alpha in enumerate(angles.shadow_alpha(_EARS[:, None]).astype(np.float32)):
         filters[:, ear] *= grid.pole + alpha[:, None] * grid.pole_zero
     return filters
