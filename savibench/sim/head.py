@@ -273,7 +273,7 @@ def direction_filters(directions: np.ndarray, heading: int | np.ndarray, size: i
     grid = _frequency_grid(size)
     echo_delays, rho = angles.pinna_echoes()
     arrivals = np.column_stack([np.zeros(len(echo_delays)), echo_delays])  # (m, 6): the sound, then its echoes
-    ear_delays = arrivals[:, None, :] + (_ITD_SHARE[:, None] * angles.itd)[..., None].transpose(1, 0, 2)
+    ear_delays = arrivals[:, None, :] + (angles.itd[:, None] * _ITD_SHARE)[:, :, None]  # (m, ear, 6)
     weights = np.broadcast_to(np.r_[1.0, rho].astype(np.float32), (2 * len(arrivals), 1, arrivals.shape[1]))
     filters = _delay_sums(grid, ear_delays.reshape(-1, arrivals.shape[1]), weights).reshape(len(arrivals), 2, -1)
     for ear, alpha in enumerate(angles.shadow_alpha(_EARS[:, None]).astype(np.float32)):
