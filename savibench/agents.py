@@ -154,13 +154,26 @@ def takes_checkpoint(cls: type) -> bool:
     return bool(getattr(cls, "default_checkpoint", None) or getattr(cls, "trains", False))
 
 
-def make_agent(cls: type, checkpoint: str | None = None):
-    """An instance of agent class ``cls`` with ``checkpoint`` (None: its shipped one, if any); an agent
-    that reads no checkpoint refuses one rather than ignoring it and recording it as the run's."""
+def shipped_checkpoint(cls: type, task: str | None = None) -> str | None:
+    """The weights agent class ``cls`` ships for task ``task``: its ``task_checkpoints[task]`` if it declares one
+    (an agent whose distractor-task model reads the target's category, say), else its ``default_checkpoint``;
+    None if it ships none."""
+    return (getattr(cls, "task_checkpoints", None) or {}).get(task) or getattr(cls, "default_checkpoint", None)
+
+
+def make_agent(cls: type, checkpoint: str | None = None, task: str | None = None):
+    """An instance of agent class ``cls`` with ``checkpoint`` (None: what it ships for ``task``, if anything:
+    :func:`shipped_checkpoint`, kept as the instance's ``default_checkpoint``, which results files record by
+    hash); an agent that reads no checkpoint refuses one rather than ignoring it and recording it as the run's."""
     if checkpoint is not None and not takes_checkpoint(cls):
         raise SavibenchError(f"agent {cls.name!r} reads no checkpoint (it ships none and does not train), so "
                              f"--checkpoint {checkpoint} would be ignored; leave --checkpoint out.")
-    return cls(checkpoint=checkpoint)
+    shipped = shipped_checkpoint(cls, task) if checkpoint is None else None
+    if shipped is None or shipped == getattr(cls, "default_checkpoint", None):
+        return cls(checkpoint=checkpoint)
+    agent = cls(checkpoint=shipped)
+    agent.default_checkpoint = shipped
+    return agent
 
 
 def load_agent(name: str, checkpoint: str | None = None):

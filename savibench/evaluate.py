@@ -177,8 +177,8 @@ def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[
     check_at_least("--envs", config.num_envs, 1, "it is how many episodes are stepped together")
     check_at_least("--seed", config.seed, 0, "evaluation seeds are non-negative")
     plugin = get_plugin(config.agent)
-    agent = make_agent(plugin.load(), config.checkpoint)
     runtime = TaskRuntime(config.task, sound_bank=config.sound_bank)
+    agent = make_agent(plugin.load(), config.checkpoint, runtime.task.name)
     episodes = _chosen_episodes(runtime, config.num_episodes)
     header = _header(config, runtime, agent, plugin, episodes)
     mine = episodes[rank::world_size]

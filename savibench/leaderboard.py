@@ -26,7 +26,7 @@ from pathlib import Path
 
 from rich.table import Table
 
-from savibench.agents import find_agents, get_plugin
+from savibench.agents import find_agents, get_plugin, shipped_checkpoint
 from savibench.envs.audionav import make_batch
 from savibench.envs.core import NavigationBatch
 from savibench.envs.runtime import TaskRuntime
@@ -190,11 +190,11 @@ def _file_sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _checkpoint_problem(agent: dict) -> str | None:
+def _checkpoint_problem(agent: dict, task: str) -> str | None:
     checkpoint = agent.get("checkpoint")
     if checkpoint is None and agent.get("checkpoint_shipped"):
         try:
-            shipped = getattr(get_plugin(agent["name"]).load(), "default_checkpoint", None)
+            shipped = shipped_checkpoint(get_plugin(agent["name"]).load(), task)
         except SavibenchError as exc:
             return str(exc)
         if shipped is None or _file_sha256(Path(shipped)) != agent.get("checkpoint_sha256"):
@@ -221,7 +221,7 @@ def verify_by_rerun(results: dict) -> tuple[str, str]:
         get_plugin(agent["name"])
     except SavibenchError:
         return REPLAYED, f"agent {agent['name']!r} is not installed here"
-    problem = _checkpoint_problem(agent)
+    problem = _checkpoint_problem(agent, results["task"])
     if problem:
         return REPLAYED, problem
     config = EvalConfig(task=results["task"], agent=agent["name"], checkpoint=agent.get("checkpoint"),

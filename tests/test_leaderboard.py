@@ -300,8 +300,28 @@ def test_a_shipped_checkpoint_is_matched_by_hash_wherever_the_agent_is_installed
 
     digest = hashlib.sha256(Path(ChenAgent.default_checkpoint).read_bytes()).hexdigest()
     shipped = {"name": "chen", "checkpoint": None, "checkpoint_shipped": True, "checkpoint_sha256": digest}
-    assert _checkpoint_problem(shipped) is None
-    assert "does not ship" in _checkpoint_problem({**shipped, "checkpoint_sha256": "0" * 64})
+    assert _checkpoint_problem(shipped, "unheard") is None
+    assert "does not ship" in _checkpoint_problem({**shipped, "checkpoint_sha256": "0" * 64}, "unheard")
+
+
+def test_an_agent_ships_its_distractor_weights_for_the_distractor_task_and_results_record_them(tmp_path):
+    import hashlib
+
+    from savibench_agents.gan import GanAgent
+
+    from savibench.agents import make_agent, shipped_checkpoint
+    from savibench.evaluate import EvalConfig, evaluate
+    from savibench.leaderboard import _checkpoint_problem
+
+    distractor = shipped_checkpoint(GanAgent, "distractor")
+    assert distractor != GanAgent.default_checkpoint == shipped_checkpoint(GanAgent, "unheard")
+    assert make_agent(GanAgent, None, "distractor").reads_category  # its predictor reads the target's category
+    assert not make_agent(GanAgent, None, "unheard").reads_category
+    results = evaluate(EvalConfig(task="distractor", agent="gan", num_episodes=1), tmp_path / "r.json")
+    digest = hashlib.sha256(Path(distractor).read_bytes()).hexdigest()
+    assert results["agent"]["checkpoint_shipped"] and results["agent"]["checkpoint_sha256"] == digest
+    assert _checkpoint_problem(results["agent"], "distractor") is None  # a re-run would load the same weights
+    assert "does not ship" in _checkpoint_problem(results["agent"], "unheard")
 
 
 def test_the_readmes_compare_examples_run_as_written(monkeypatch):

@@ -14,9 +14,11 @@ zeros is silent (the target has stopped; no privileged ``sound_on``). On the dis
 one-hot category (the task's ``category`` observation) is also an input of the location predictor, as the
 paper does for SAVi's; a checkpoint trained without it is refused there.
 
-Weights: ``--checkpoint`` takes a supervised checkpoint (``RUN_DIR/best.pt`` of ``savibench data train``); the
-shipped ``weights/gan-location-cpu.pt`` (float16; the best epoch of ``leaderboards/runs/gan-unheard-cpu-g4a2-s0``,
-homes g4, acoustics a2) is used when none is given and it exists.
+Weights: ``--checkpoint`` takes a supervised checkpoint (``RUN_DIR/best.pt`` of ``savibench data train``). When none
+is given the shipped float16 weights are used: ``weights/gan-location-cpu.pt`` (the best epoch of
+``leaderboards/runs/gan-unheard-cpu-g4a2-s0``, homes g4, acoustics a2), and on the distractor task
+``weights/gan-location-category-cpu.pt`` (the category-reading predictor of
+``leaderboards/runs/gan-distractor-cpu-g4a2-s0``, trained on pairs that also hear a distractor).
 
     savibench data audio --split train --pairs 20000 && savibench data audio --split val --pairs 2000
     savibench data train --module location --out runs/gan-location
@@ -45,6 +47,7 @@ class GanAgent(PlannerAgent):
     trains = False  # its predictor trains offline: `savibench data train --module location`
     takes_checkpoint = True
     default_checkpoint = shipped_weights("savibench_agents", "gan-location-cpu.pt")
+    task_checkpoints = {"distractor": shipped_weights("savibench_agents", "gan-location-category-cpu.pt")}
     weight = 0.5  # f_λ's λ
 
     def __init__(self, checkpoint: str | None = None, stop_radius: float | None = None):
