@@ -65,6 +65,7 @@ def test_gan_walks_to_its_predicted_goal_and_refuses_a_checkpoint_of_another_mod
     location, category = checkpoints
     agent = GanAgent(checkpoint=location)
     assert agent.budget["training_objective"] == "location" and agent.budget["training_pairs"] == 64
+    assert agent.budget["training_seed"] == CONFIG.seed  # results files and the report name the training seed
     runtime = TaskRuntime("unheard", split="test", episode_count=2)
     records: list = []
     run_episodes(agent, runtime, runtime.episodes, 0, False, 2, records.append)

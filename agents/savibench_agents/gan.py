@@ -66,7 +66,7 @@ class GanAgent(PlannerAgent):
             self.observation_keys = (*self.observation_keys, "category")
         self.budget = {"training_steps": 0, "training_pairs": (payload["config"].get("train") or {}).get("pairs"),
                        "training_objective": payload["objective"], "training_preset": payload["preset"],
-                       "training_epochs": int(payload["epoch"])}
+                       "training_epochs": int(payload["epoch"]), "training_seed": payload["config"].get("seed")}
 
     @torch.inference_mode()
     def _predict(self, env_indices: list[int], observations: dict[str, np.ndarray],
