@@ -65,6 +65,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pyroomacoustics as pra
 import scipy.fft
+import scipy.integrate
 from scipy.sparse.csgraph import shortest_path
 
 from savibench.errors import SavibenchError
@@ -302,7 +303,7 @@ def _span_tail_energy(begin: float, end: float, pre_distance: float, room: RoomA
     """Statistical late energy between ``begin`` and ``end`` metres into the room: the trapezoid rule
     over 9 points of :func:`_unit_tail_energy`."""
     energy = _unit_tail_energy(begin + (end - begin) * _SPAN_SHARES, pre_distance, room)
-    return float((end - begin) / (len(energy) - 1) * (energy.sum() - 0.5 * (energy[0] + energy[-1])))
+    return float(scipy.integrate.trapezoid(energy, dx=(end - begin) / (len(energy) - 1)))
 
 
 def _solid_angle(door: Doorway, receiver: np.ndarray) -> float:
