@@ -61,8 +61,10 @@ class _Recorder:
         sounding = np.array([bool(p["sound_on"]) for p in privileged])
         poses = np.asarray(observations["pose"], dtype=np.float64)
         self.estimate.update(env_indices, poses, sounding, offsets, logits)
-        self.baseline_estimate.update(env_indices, poses, sounding, np.broadcast_to(self.baseline, offsets.shape))
+        baseline = np.broadcast_to(self.baseline, offsets.shape)
+        self.baseline_estimate.update(env_indices, poses, sounding, baseline)
         self.rows.append({"offset": offsets, "aggregated": self.estimate.locations(env_indices, poses),
+                          "baseline": baseline,
                           "aggregated_baseline": self.baseline_estimate.locations(env_indices, poses),
                           "category": logits.argmax(1), "aggregated_category": self.estimate.categories(
                               env_indices).argmax(1), "heard": self.estimate.heard[np.asarray(env_indices)].copy(),
@@ -85,11 +87,11 @@ def train_mean_offset(location_checkpoint: str) -> tuple[np.ndarray, str]:
 
 
 def _scores(rows: dict[str, np.ndarray], mask: np.ndarray, predicted: str, category: str,
-            baseline: np.ndarray | str) -> dict[str, float]:
-    """Mean location error, the baseline's (a constant offset, or the name of a row holding it per step) and the
-    category accuracy over the ``mask``ed steps."""
+            baseline: str) -> dict[str, float]:
+    """Mean location error of the ``predicted`` row and of the ``baseline`` row, and the accuracy of the
+    ``category`` row, over the ``mask``ed steps."""
     error = np.hypot(*(rows[predicted][mask] - rows["true_offset"][mask]).T)
-    base = np.hypot(*((rows[baseline][mask] if isinstance(baseline, str) else baseline) - rows["true_offset"][mask]).T)
+    base = np.hypot(*(rows[baseline][mask] - rows["true_offset"][mask]).T)
     return {"steps": int(mask.sum()), "location_error_m": float(error.mean()) if mask.any() else float("nan"),
             "baseline_error_m": float(base.mean()) if mask.any() else float("nan"),
             "category_accuracy": float(np.mean(rows[category][mask] == rows["true_category"][mask]))
@@ -110,14 +112,14 @@ def run_descriptor_bench(location_checkpoint: str, category_checkpoint: str, tas
     sounding, heard = rows["sounding"], rows["heard"]
     bins = np.digitize(rows["distance"], DISTANCE_BINS[1:-1])
     by_distance = [{"from_m": DISTANCE_BINS[b], "to_m": DISTANCE_BINS[b + 1],
-                    "per_step": _scores(rows, sounding & (bins == b), "offset", "category", baseline),
+                    "per_step": _scores(rows, sounding & (bins == b), "offset", "category", "baseline"),
                     "aggregated": _scores(rows, heard & (bins == b), "aggregated", "aggregated_category",
                                           "aggregated_baseline")}
                    for b in range(len(DISTANCE_BINS) - 1)]
     return {"task": task, "split": split, "episodes": len(records), "walker": walker, "simulator": simulator_versions(),
             "location_checkpoint": str(location_checkpoint), "category_checkpoint": str(category_checkpoint),
             "baseline": baseline_name, "baseline_offset": baseline.tolist(), "aggregated_baseline": "f_λ",
-            "per_step": _scores(rows, sounding, "offset", "category", baseline),
+            "per_step": _scores(rows, sounding, "offset", "category", "baseline"),
             "aggregated": _scores(rows, heard, "aggregated", "aggregated_category", "aggregated_baseline"),
             "by_distance": by_distance}
 

@@ -182,12 +182,13 @@ def descriptor_section(sources: Sources) -> tuple[list[str], list[Figure]]:
         lines += [_missing_bench(offline, sources), ""]
     figures = []
     for path, result in benches:
-        name = f"descriptor_{homes_of(result['location_checkpoint'], result)}_{result['task']}_{result['split']}.png"
+        homes = homes_of(result["location_checkpoint"], result)
+        name = f"descriptor_{homes}_{result['task']}_{result['split']}.png"
         figures.append(Figure(name, lambda out, result=result: _plot_descriptor(result, out)))
         where = path.relative_to(sources.root).as_posix()
         lines += [f"![goal descriptor against distance, {where}](figures/{name})", "",
                   f"*Location error and category accuracy against the geodesic distance to the goal, homes "
-                  f"{homes_of(result['location_checkpoint'], result)}, from `{where}`.*", ""]
+                  f"{homes}, from `{where}`.*", ""]
     return lines, figures
 
 
