@@ -35,6 +35,7 @@ from savibench.planning import stop_on_view_points
 from savibench.results import SCHEMA_VERSION, load_results, save_results
 from savibench.sim.acoustics import simulator_versions
 from savibench.sim.render import ray_backend
+from savibench.tasks import load_task
 
 _SAVE_EVERY_SECONDS = 5.0
 
@@ -177,8 +178,9 @@ def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[
     check_at_least("--envs", config.num_envs, 1, "it is how many episodes are stepped together")
     check_at_least("--seed", config.seed, 0, "evaluation seeds are non-negative")
     plugin = get_plugin(config.agent)
-    runtime = TaskRuntime(config.task, sound_bank=config.sound_bank)
-    agent = make_agent(plugin.load(), config.checkpoint, runtime.task.name)
+    task = load_task(config.task)  # the agent first: a refused checkpoint fails before episodes are built
+    agent = make_agent(plugin.load(), config.checkpoint, task.name)
+    runtime = TaskRuntime(task, sound_bank=config.sound_bank)
     episodes = _chosen_episodes(runtime, config.num_episodes)
     header = _header(config, runtime, agent, plugin, episodes)
     mine = episodes[rank::world_size]
