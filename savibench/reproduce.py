@@ -28,9 +28,10 @@ Each entry and seed becomes three kinds of step, each one a plain ``savibench`` 
 * **train** (agents that learn): ``savibench train --agent A --task T --preset P --steps BUDGET --seed S --out RUN``
   into ``RUN = leaderboards/runs/{agent}-{train_task}-{preset}-{simulator}-s{seed}`` (``{simulator}`` is
   :func:`simulator_tag`, e.g. ``g3a1``: a new generator or acoustics version starts new runs), with
-  ``--resume`` once ``RUN`` holds a checkpoint (a finished run returns at once); an entry's own ``train``
-  command replaces it (``{run}`` and ``{seed}`` are filled in; it gets ``--resume`` too). Agents that neither
-  learn nor name a ``train`` command are only evaluated.
+  ``--resume`` once ``RUN`` (or a two-stage agent's ``RUN/stage-1``) holds a checkpoint; an entry's own
+  ``train`` command replaces it (``{run}`` and ``{seed}`` are filled in; it gets ``--resume`` too). It is done
+  when the run's last metrics line reaches the budget its ``run.json`` names (env steps, or epochs for an offline
+  trainer), and then not run again. Agents that neither learn nor name a ``train`` command are only evaluated.
 * **eval**: ``savibench eval`` of the checkpoint (``RUN/checkpoint.pt``, the one whose budget is the plan's,
   or the entry's ``checkpoint``) on each task into ``RUN/results-{task}.json``; it resumes an unfinished file,
   and a complete one is not run again.
@@ -198,8 +199,34 @@ def run_folder(plan: Plan, entry: PlanEntry, seed: int) -> Path:
     return plan.runs / f"{entry.agent}{variant}-{entry.train_task}-{plan.preset}-{tag}-s{seed}"
 
 
+def _started(run: Path) -> bool:
+    """Whether a trainer has left a checkpoint in ``run``, or in stage 1 of a two-stage run."""
+    from savibench.train import CHECKPOINT_NAME
+    from savibench.train.stages import STAGE_ONE_DIR
+
+    return any((folder / CHECKPOINT_NAME).is_file() for folder in (run, run / STAGE_ONE_DIR))
+
+
+def trained(run: Path) -> bool:
+    """Whether the run in ``run`` reached the budget its ``run.json`` names: env steps (``savibench train``; a
+    two-stage run's final stage lives in ``run``) or epochs (``savibench data train``), by its last metrics line."""
+    from savibench.train import METRICS_FILE, RUN_FILE
+
+    try:
+        config = json.loads((run / RUN_FILE).read_text())["config"]
+        lines = (run / METRICS_FILE).read_text().splitlines()
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+    records = [json.loads(line) for line in lines if line.strip()]
+    if "steps" in config:
+        done = [r["steps"] for r in records if r.get("kind") == "train"]
+        return bool(done) and done[-1] >= config["steps"]
+    done = [r["epoch"] for r in records if "epoch" in r]
+    return "epochs" in config and bool(done) and done[-1] >= config["epochs"]
+
+
 def _train_step(plan: Plan, entry: PlanEntry, seed: int, run: Path) -> Step | None:
-    resume = ("--resume",) if (run / "checkpoint.pt").is_file() else ()
+    resume = ("--resume",) if _started(run) else ()
     if entry.train is not None:  # savibench's trainers all take --resume for a run folder they started
         return Step("train", (*(part.format(run=run, seed=seed) for part in entry.train), *resume), run)
     if not _learns(entry.agent):
@@ -263,13 +290,14 @@ def _on_board(plan: Plan, results: Path) -> bool:
 
 
 def is_done(plan: Plan, step: Step) -> bool:
-    """Whether ``step`` has nothing left to do (train steps always ask the trainer, which returns at once
-    when its run is finished)."""
+    """Whether ``step`` has nothing left to do."""
+    if step.kind == "train":
+        return trained(step.output)
     if step.kind == "eval":
         return _complete(step.output)
     if step.kind == "submit":
         return _complete(step.output) and _on_board(plan, step.output)
-    return False
+    raise ValueError(f"unknown step kind {step.kind!r}")
 
 
 def run_plan(plan: Plan, steps: list[Step], say: Callable[[str], None] = print,

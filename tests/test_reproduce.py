@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from savibench.errors import SavibenchError
-from savibench.reproduce import PLAN_PATH, load_plan, plan_steps, run_plan, simulator_tag
+from savibench.reproduce import PLAN_PATH, is_done, load_plan, plan_steps, run_plan, simulator_tag
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -87,3 +87,35 @@ def test_a_tiny_plan_evaluates_and_submits_then_has_nothing_left_to_do(tmp_path)
     board = json.loads((tmp_path / "unheard.json").read_text())
     assert [e["agent"] for e in board["entries"]] == ["random"] and board["entries"][0]["num_episodes"] == 2
     assert run_plan(plan, plan_steps(plan), say=lambda line: None) == 0  # run again: every step is done
+
+
+def _write_run(folder: Path, config: dict, records: list[dict]) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "run.json").write_text(json.dumps({"config": config}))
+    (folder / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    (folder / "checkpoint.pt").write_bytes(b"")
+
+
+def test_a_two_stage_run_resumes_from_stage_one_and_a_train_step_is_done_once_its_budget_is_reached(tmp_path):
+    plan = load_plan(write_plan(tmp_path, '[[entry]]\nagent = "savi"\ntasks = ["unheard"]\n'))
+    train = plan_steps(plan)[0]
+    assert "--resume" not in train.argv and not is_done(plan, train)
+    _write_run(train.output / "stage-1", {"steps": 1500}, [{"kind": "train", "steps": 1024}])
+    train = plan_steps(plan)[0]
+    assert "--resume" in train.argv and not is_done(plan, train)  # stage 1 half-way: resumed, not done
+    _write_run(train.output, {"steps": 1500}, [{"kind": "train", "steps": 1024}, {"kind": "val", "steps": 1024}])
+    assert not is_done(plan, train)  # stage 2 short of its budget
+    _write_run(train.output, {"steps": 1500}, [{"kind": "train", "steps": 1536}, {"kind": "val", "steps": 1536}])
+    assert is_done(plan, train)
+    assert run_plan(plan, [train], say=lambda line: None, run=lambda argv: pytest.fail("ran a finished run")) == 0
+
+
+def test_an_offline_training_step_is_done_once_its_epochs_are(tmp_path):
+    body = ('[[entry]]\nagent = "gan"\ntasks = ["unheard"]\ncheckpoint = "{run}/best.pt"\n'
+            'train = ["savibench", "data", "train", "--epochs", "2", "--out", "{run}"]\n')
+    plan = load_plan(write_plan(tmp_path, body))
+    train = plan_steps(plan)[0]
+    _write_run(train.output, {"epochs": 2}, [{"epoch": 1}])
+    assert not is_done(plan, train)
+    _write_run(train.output, {"epochs": 2}, [{"epoch": 1}, {"epoch": 2}])
+    assert is_done(plan, train) and "--resume" in plan_steps(plan)[0].argv
