@@ -17,6 +17,7 @@ LONG = "thirdparty-semantic-listener-v2"
 class _Agent:
     name, version = LONG, "2.0"
     observation_keys, privileged_keys = ("spectrogram",), ()
+    default_checkpoint, task_checkpoints = "weights/all.pt", {"distractor": "weights/distractor.pt"}
 
     def begin_episode(self, env_index, seed):
         pass
@@ -58,4 +59,13 @@ def test_agents_list_as_json(plugins):
     rows = {row["name"]: row for row in json.loads(listing.output)}
     assert rows[LONG]["observation_keys"] == ["spectrogram"] and rows[LONG]["error"] is None
     assert rows[LONG]["distribution"] == "thirdparty-agents" and rows[LONG]["version"] == "2.0"
+    assert rows[LONG]["shipped_checkpoint"] and rows[LONG]["task_checkpoints"] == ["distractor"]
+    assert not rows["broken"]["shipped_checkpoint"] and rows["broken"]["task_checkpoints"] == []
     assert rows["broken"]["error"].startswith("failed to load agent broken")
+
+
+def test_the_table_names_the_tasks_with_weights_of_their_own():
+    row = {"shipped_checkpoint": True, "task_checkpoints": ["distractor"]}
+    assert catalog._checkpoint_cell(row) == "shipped (distractor: own)"
+    assert catalog._checkpoint_cell({**row, "shipped_checkpoint": False}) == "distractor: own"
+    assert catalog._checkpoint_cell({"shipped_checkpoint": False, "task_checkpoints": []}) == "-"

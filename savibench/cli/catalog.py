@@ -105,7 +105,7 @@ def list_agents(as_json: bool = typer.Option(False, "--json", help="Print the pl
             continue
         table.add_row(row["name"], row["distribution"], f"{row['distribution_version']} (agent {row['version']})",
                       ", ".join(row["observation_keys"]) or "-", ", ".join(row["privileged_keys"]) or "-",
-                      "yes" if row["trains"] else "no", "shipped" if row["shipped_checkpoint"] else "-")
+                      "yes" if row["trains"] else "no", _checkpoint_cell(row))
     console.print(table)
     for row in rows:
         if row["error"]:
@@ -116,14 +116,23 @@ def _agent_row(name: str, plugin) -> dict:
     """What `agents list` shows of one plugin; ``error`` is its load failure, if any."""
     row = {"name": name, "distribution": plugin.distribution, "distribution_version": plugin.distribution_version,
            "version": None, "observation_keys": [], "privileged_keys": [], "trains": False,
-           "shipped_checkpoint": False, "error": None}
+           "shipped_checkpoint": False, "task_checkpoints": [], "error": None}
     try:
         cls = plugin.load()
     except SavibenchError as exc:
         return {**row, "error": str(exc)}
     return {**row, "version": str(cls.version), "observation_keys": list(cls.observation_keys),
             "privileged_keys": list(cls.privileged_keys), "trains": bool(getattr(cls, "trains", False)),
-            "shipped_checkpoint": bool(getattr(cls, "default_checkpoint", None))}
+            "shipped_checkpoint": bool(getattr(cls, "default_checkpoint", None)),
+            "task_checkpoints": sorted(getattr(cls, "task_checkpoints", None) or {})}
+
+
+def _checkpoint_cell(row: dict) -> str:
+    """'shipped' for default weights, and the tasks with weights of their own: 'shipped (distractor: own)'."""
+    own = f"{', '.join(row['task_checkpoints'])}: own" if row["task_checkpoints"] else ""
+    if row["shipped_checkpoint"]:
+        return f"shipped ({own})" if own else "shipped"
+    return own or "-"
 
 
 @agents_app.command("export")
