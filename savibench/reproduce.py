@@ -61,7 +61,7 @@ from savibench.leaderboard import DEFAULT_ROOT, board_path
 PLAN_PATH = Path("leaderboards/plan.toml")
 PLAN_KEYS = {"preset", "budget", "entry"}
 ENTRY_KEYS = {"agent", "tasks", "train_task", "seeds", "perfect_stopping", "train", "checkpoint", "episodes",
-              "ablation"}
+              "ablation", "shares_stage_one"}
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,7 @@ class PlanEntry:
     checkpoint: str | None = None  # the file its train command leaves, with {run}
     episodes: int | None = None  # only the first N episodes of each task (quick plans and tests)
     ablation: str | None = None  # a named variant the agent trains as (SAVi's ablations: --ablation)
+    shares_stage_one: bool = False  # stage 2 only, from the stage 1 of the entry without an ablation, same seed
 
 
 @dataclass(frozen=True)
@@ -137,7 +138,8 @@ def _entry(where: str, table: dict) -> PlanEntry:
                      train_task=str(table.get("train_task", "unheard")), seeds=tuple(seeds),
                      perfect_stopping=bool(table.get("perfect_stopping", False)),
                      train=tuple(train) if train is not None else None, checkpoint=table.get("checkpoint"),
-                     episodes=episodes, ablation=table.get("ablation"))
+                     episodes=episodes, ablation=table.get("ablation"),
+                     shares_stage_one=bool(table.get("shares_stage_one", False)))
 
 
 def load_plan(path: str | Path = PLAN_PATH, runs: Path | None = None, board: Path | None = None) -> Plan:
@@ -165,10 +167,12 @@ def load_plan(path: str | Path = PLAN_PATH, runs: Path | None = None, board: Pat
     entries = tuple(_entry(f"{path} entry {k + 1}", table) for k, table in enumerate(data.get("entry", [])))
     if not entries:
         raise SavibenchError(f"{path} has no [[entry]] tables; add one per agent (see `savibench reproduce --help`).")
-    for entry in entries:
+    for k, entry in enumerate(entries):
         get_plugin(entry.agent)
         for task in (*entry.tasks, entry.train_task):
             load_task(task)
+        if entry.shares_stage_one:
+            _full_model(entries, entry, f"{path} entry {k + 1}")
     folder = path.parent
     return Plan(preset, budget, entries, runs=runs or folder / "runs", board=board or folder)
 
@@ -199,6 +203,19 @@ def run_folder(plan: Plan, entry: PlanEntry, seed: int) -> Path:
     return plan.runs / f"{entry.agent}{variant}-{entry.train_task}-{plan.preset}-{tag}-s{seed}"
 
 
+def _full_model(entries: tuple[PlanEntry, ...], entry: PlanEntry, where: str) -> PlanEntry:
+    """The entry whose stage 1 an ablation ``entry`` shares: the same agent and train task, no ablation, listed
+    before it with each of its seeds."""
+    if not entry.ablation:
+        raise SavibenchError(f"{where}: shares_stage_one is for an ablation (an entry with 'ablation').")
+    for other in entries[: entries.index(entry)]:
+        if (other.agent, other.train_task, other.ablation) == (entry.agent, entry.train_task, None):
+            if set(entry.seeds) <= set(other.seeds):
+                return other
+    raise SavibenchError(f"{where}: shares_stage_one needs an earlier entry of {entry.agent!r} trained on "
+                         f"{entry.train_task!r} without an ablation, with seeds {list(entry.seeds)}.")
+
+
 def _started(run: Path) -> bool:
     """Whether a trainer has left a checkpoint in ``run``, or in stage 1 of a two-stage run."""
     from savibench.train import CHECKPOINT_NAME
@@ -210,19 +227,19 @@ def _started(run: Path) -> bool:
 def trained(run: Path) -> bool:
     """Whether the run in ``run`` reached the budget its ``run.json`` names: env steps (``savibench train``; a
     two-stage run's final stage lives in ``run``) or epochs (``savibench data train``), by its last metrics line."""
-    from savibench.train import METRICS_FILE, RUN_FILE
+    from savibench.train import METRICS_FILE
+    from savibench.train.run_dir import RunDirectory
 
-    try:
-        config = json.loads((run / RUN_FILE).read_text())["config"]
-        lines = (run / METRICS_FILE).read_text().splitlines()
-    except (OSError, ValueError, KeyError, TypeError):
-        return False
-    records = [json.loads(line) for line in lines if line.strip()]
+    folder = RunDirectory(run)
+    config = (folder.header() or {}).get("config") or {}
     if "steps" in config:
-        done = [r["steps"] for r in records if r.get("kind") == "train"]
-        return bool(done) and done[-1] >= config["steps"]
-    done = [r["epoch"] for r in records if "epoch" in r]
-    return "epochs" in config and bool(done) and done[-1] >= config["epochs"]
+        return folder.trained_steps() >= config["steps"] > 0
+    try:
+        epochs = [json.loads(line).get("epoch", 0) for line in (run / METRICS_FILE).read_text().splitlines()
+                  if line.strip()]
+    except (OSError, ValueError):
+        return False
+    return "epochs" in config and bool(epochs) and epochs[-1] >= config["epochs"]
 
 
 def _train_step(plan: Plan, entry: PlanEntry, seed: int, run: Path) -> Step | None:
@@ -234,6 +251,9 @@ def _train_step(plan: Plan, entry: PlanEntry, seed: int, run: Path) -> Step | No
     argv = ["savibench", "train", "--agent", entry.agent, "--task", entry.train_task,
             "--preset", plan.preset, "--steps", str(plan.budget), "--seed", str(seed), "--out", str(run)]
     argv += ["--ablation", entry.ablation] if entry.ablation else []
+    if entry.shares_stage_one:
+        full = _full_model(plan.entries, entry, "plan")
+        argv += ["--stage-one-from", str(run_folder(plan, full, seed))]
     argv += resume
     return Step("train", tuple(argv), run)
 

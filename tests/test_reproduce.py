@@ -119,3 +119,20 @@ def test_an_offline_training_step_is_done_once_its_epochs_are(tmp_path):
     assert not is_done(plan, train)
     _write_run(train.output, {"epochs": 2}, [{"epoch": 1}, {"epoch": 2}])
     assert is_done(plan, train) and "--resume" in plan_steps(plan)[0].argv
+
+
+def test_an_ablation_that_shares_stage_one_trains_from_the_full_models_run_and_needs_that_entry(tmp_path):
+    full = '[[entry]]\nagent = "savi"\ntasks = ["unheard"]\nseeds = [0, 1]\n'
+    shared = ('[[entry]]\nagent = "savi"\nablation = "c-only"\nshares_stage_one = true\ntasks = ["unheard"]\n'
+              'seeds = [1]\n')
+    plan = load_plan(write_plan(tmp_path, full + shared))
+    [train] = [s for s in plan_steps(plan, seeds=(1,)) if s.kind == "train" and "--ablation" in s.argv]
+    full_run = [s for s in plan_steps(plan, seeds=(1,)) if s.kind == "train"][0].output
+    assert train.argv[train.argv.index("--stage-one-from") + 1] == str(full_run) and full_run.name.endswith("-s1")
+    assert train.argv[train.argv.index("--steps") + 1] == "3000"  # the plan's one budget: both stages
+    for body, message in ((shared, "needs an earlier entry of 'savi' trained on 'unheard' without an ablation"),
+                          (shared + full, "needs an earlier entry"),
+                          ('[[entry]]\nagent = "savi"\nshares_stage_one = true\ntasks = ["unheard"]\n',
+                           "shares_stage_one is for an ablation")):
+        with pytest.raises(SavibenchError, match=message):
+            load_plan(write_plan(tmp_path, body))

@@ -32,7 +32,7 @@ from savibench.train.descriptor_policy import (
     empty_goal_state,
 )
 from savibench.train.ppo import ppo_losses
-from savibench.train.stages import STAGE_ONE_DIR, stage_one_result, stage_runs
+from savibench.train.stages import STAGE_ONE_DIR, shared_stage_one, stage_one_result, stage_runs
 from savibench.train.supervised import load_supervised_checkpoint
 from savibench.train.trainer import Trainer
 
@@ -327,6 +327,36 @@ def test_one_train_command_runs_both_stages_end_to_end_and_the_final_budget_coun
         (small_config("savi", memory_size=1), tmp_path)]  # a stage given by hand runs alone
     assert len(stage_runs(small_config("savi", ablation="gru"), tmp_path, SaviAgent)) == 1
     assert len(stage_runs(small_config("smt"), tmp_path, SMTAgent)) == 2
+
+
+def test_an_ablation_trains_stage_two_from_the_full_models_stage_one_and_its_budget_counts_both(tmp_path):
+    full = tmp_path / "full"
+    ablation = small_config("savi", updates=2, ablation="l-only")
+    with pytest.raises(SavibenchError, match="holds no stage 1") as error:
+        stage_runs(ablation, tmp_path / "l-only", SaviAgent, stage_one_from=full)
+    assert "\n" not in str(error.value)
+    (first, first_dir), _ = stage_runs(small_config("savi", updates=2), full, SaviAgent)
+    stage_one = Trainer(first, first_dir)
+    stage_one.run()
+    with pytest.raises(SavibenchError, match="its stage 1 has 32 of 64 env steps; finish it first"):
+        shared_stage_one(full, ablation, 64)
+    [(second, second_dir)] = stage_runs(ablation, tmp_path / "l-only", SaviAgent, stage_one_from=full)
+    assert second_dir == tmp_path / "l-only" and second.steps == 32 and second.ablation == "l-only"
+    assert second.init_from == stage_one_result(first_dir) and second.reinit == SaviAgent.stage_two_reinit
+    stage_two = Trainer(second, second_dir)
+    kept, after = stage_one.policy.state_dict(), stage_two.policy.state_dict()
+    assert all(torch.equal(after[name], kept[name]) for name in after if name.startswith("encoder."))
+    stage_two.run()
+    budget = SaviAgent(checkpoint=str(second_dir / "checkpoint.pt")).budget
+    assert budget["training_stage_steps"] == [32, 32] and budget["training_steps"] == 64
+    [(off, _)] = stage_runs(dataclasses.replace(ablation, ablation="off-policy"), tmp_path / "off", SaviAgent,
+                            stage_one_from=full)
+    assert off.reinit == (*SaviAgent.stage_two_reinit, "descriptor")  # its offline predictor, not stage 1's
+    for config, message in ((small_config("smt", updates=2), "is a run of 'savi'"),
+                            (small_config("savi", updates=2, memory_size=150), "is for an agent trained in two")):
+        with pytest.raises(SavibenchError, match=message):
+            stage_runs(config, tmp_path / "other", SMTAgent if config.agent == "smt" else SaviAgent,
+                       stage_one_from=full)
 
 
 def test_stage_two_from_another_agent_preset_or_memory_size_is_refused_in_one_line(tmp_path):

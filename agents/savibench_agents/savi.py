@@ -22,6 +22,15 @@ the location predictor and is appended to the memory elements. ``--ablation NAME
 ablations (:data:`savibench.train.descriptor_policy.ABLATIONS`), recorded in run.json, the checkpoint and the
 results' budget.
 
+Our choice, for the ablations' cost: the reproduction plan trains each ablation's stage 2 from the full model's
+stage 1 (``--stage-one-from``, :mod:`savibench.train.stages`) rather than a stage 1 of its own. The paper and the
+official code are silent on whether the ablations were pretrained apart; an ablation changes what the decoder is
+queried with, the transformer that reads the query is re-initialised in stage 2 anyway, and with a shared stage 1
+the ablations differ from the full model only where they are meant to (the same encoders and heads to start
+from), at half the training cost. The budget still counts both stages. The GRU ablation has no memory and trains
+in one stage. The off-policy ablation re-initialises the descriptor (its offline location predictor and the
+pretrained category predictor, both loaded at construction) instead of taking stage 1's on-policy one.
+
     savibench train --agent savi --task unheard --out runs/savi
     savibench eval --agent savi --checkpoint runs/savi/best.pt --task unheard
 """
@@ -60,6 +69,7 @@ class SaviAgent(LearnedAgent):
     default_checkpoint = None
     stage_two_freeze = SMTAgent.stage_two_freeze
     stage_two_reinit = SMTAgent.stage_two_reinit
+    shared_stage_one_reinit = {"off-policy": ("descriptor",)}  # built from offline weights, not stage 1's
     ablations = ABLATIONS
 
     @classmethod

@@ -98,6 +98,9 @@ def train_command(
     ablation: str = typer.Option(None, "--ablation", help="A named variant of the agent (savi: c-only, l-only, "
                                  "no-aggregation, gru, oracle-descriptor, random-category, off-policy), recorded "
                                  "with the run and its results."),
+    stage_one_from: Path = typer.Option(None, "--stage-one-from", help="savi, smt: take stage 1 from this run "
+                                        "(its finished RUN/stage-1, same task and preset) and train only stage 2 "
+                                        "here; SAVi's ablations share the full model's stage 1 this way."),
     category_checkpoint: Path = typer.Option(None, "--category-checkpoint", help="savi: the pretrained category "
                                              "predictor (a `savibench data train --module category` best.pt; "
                                              "default: the shipped one)."),
@@ -106,7 +109,7 @@ def train_command(
 
     A two-stage agent (savi, smt) trains both stages when no stage option (--memory-size, --init-from, --freeze,
     --reinit) is given: stage 1 (memory 1) on half of --steps in OUT/stage-1, stage 2 from its best checkpoint in
-    OUT, the final budget counting both."""
+    OUT, the final budget counting both; with --stage-one-from RUN, only stage 2, from RUN's stage 1."""
     import dataclasses
 
     from savibench.agents import get_plugin
@@ -126,7 +129,7 @@ def train_command(
                          category_checkpoint=str(category_checkpoint) if category_checkpoint else None)
     workers = Workers.from_environment(device)
     try:
-        runs = stage_runs(config, out, get_plugin(agent).load())
+        runs = stage_runs(config, out, get_plugin(agent).load(), stage_one_from)
         for index, (stage_config, stage_out) in enumerate(runs):
             if index:
                 stage_config = dataclasses.replace(stage_config, init_from=stage_one_result(runs[0][1]))

@@ -63,6 +63,23 @@ class RunDirectory:
         saved = checkpoints.load_checkpoint(self.path / CHECKPOINT_NAME, agent=wanted["agent"])
         return saved["config"], saved
 
+    def header(self) -> dict | None:
+        """run.json, or None when there is none (or it cannot be read)."""
+        try:
+            return json.loads((self.path / RUN_FILE).read_text())
+        except (OSError, ValueError):
+            return None
+
+    def trained_steps(self) -> int:
+        """Env steps of the last update in metrics.jsonl (0 before the first)."""
+        try:
+            lines = (self.path / METRICS_FILE).read_text().splitlines()
+        except OSError:
+            return 0
+        records = [json.loads(line) for line in lines if line.strip()]
+        steps = [record["steps"] for record in records if record.get("kind") == "train"]
+        return steps[-1] if steps else 0
+
     def write_header(self, header: dict) -> None:
         """Write run.json."""
         atomic_write_bytes(self.path / RUN_FILE, json.dumps(header, indent=1).encode())

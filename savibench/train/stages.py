@@ -12,6 +12,12 @@ An agent that declares its second stage (``stage_two_freeze`` and ``stage_two_re
 both from one ``savibench train`` when no stage option is given (:func:`stage_runs`): stage 1 with a memory of 1
 on :data:`STAGE_ONE_SHARE` of the budget in ``OUT/stage-1``, then stage 2 in ``OUT`` from stage 1's best
 checkpoint (its latest if it never validated), freezing and re-initialising the declared parts.
+
+A variant of such an agent (SAVi's ablations) can take its stage 1 from another run of the agent instead of
+training one (``--stage-one-from RUN``: that run's finished ``RUN/stage-1``, of the same task and preset, without an
+ablation or with the same one), and train only stage 2, on the rest of the budget. The budget still counts both
+stages. Parts an ablation builds its own way (SAVi's offline location predictor) are re-initialised rather than
+loaded (the agent's ``shared_stage_one_reinit``).
 """
 
 from __future__ import annotations
@@ -114,11 +120,16 @@ def two_stage(config, agent_class: type) -> bool:
     return declared and not by_hand and config.ablation != "gru"
 
 
-def stage_runs(config, out: Path, agent_class: type) -> list[tuple[object, Path]]:
+def stage_runs(config, out: Path, agent_class: type, stage_one_from: Path | None = None) -> list[tuple[object, Path]]:
     """The (configuration, run directory) of each run ``savibench train`` makes for ``config``: one, or the two
     stages (module docstring); stage 2's ``init_from`` is stage 1's directory, resolved by :func:`stage_one_result`
-    once stage 1 has run. ``config`` is a :class:`~savibench.train.trainer.TrainConfig`."""
+    once stage 1 has run. With ``stage_one_from``, only stage 2, from that run's finished stage 1. ``config`` is a
+    :class:`~savibench.train.trainer.TrainConfig`."""
     if not two_stage(config, agent_class):
+        if stage_one_from is not None:
+            raise SavibenchError(f"--stage-one-from is for an agent trained in two stages by one command "
+                                 f"({config.agent!r} with these options is not): leave out --memory-size, "
+                                 "--init-from, --freeze and --reinit.")
         return [(config, Path(out))]
     total = config.resolved().steps
     first = max(1, round(total * STAGE_ONE_SHARE))
@@ -128,7 +139,37 @@ def stage_runs(config, out: Path, agent_class: type) -> list[tuple[object, Path]
     stage_two = dataclasses.replace(config, steps=total - first, init_from=str(Path(out) / STAGE_ONE_DIR),
                                     freeze=tuple(agent_class.stage_two_freeze),
                                     reinit=tuple(agent_class.stage_two_reinit))
+    if stage_one_from is not None:
+        shared = shared_stage_one(Path(stage_one_from), config, first)
+        own = tuple((getattr(agent_class, "shared_stage_one_reinit", None) or {}).get(config.ablation, ()))
+        return [(dataclasses.replace(stage_two, init_from=stage_one_result(shared),
+                                     reinit=(*stage_two.reinit, *own)), Path(out))]
     return [(stage_one, Path(out) / STAGE_ONE_DIR), (stage_two, Path(out))]
+
+
+def shared_stage_one(run: Path, config, steps: int) -> Path:
+    """``run``'s stage-1 directory, checked to be a finished stage 1 (``steps`` env steps) that ``config``'s
+    stage 2 may start from: the same agent, task and preset, and no ablation or ``config``'s."""
+    from savibench.train.run_dir import RunDirectory
+
+    folder = RunDirectory(run / STAGE_ONE_DIR)
+    header = folder.header()
+    if header is None:
+        raise SavibenchError(f"--stage-one-from {str(run)!r} holds no stage 1 ({folder.path}/run.json); train the "
+                             f"full model there first: savibench train --agent {config.agent} --out {run}.")
+    theirs = (header.get("agent"), header.get("task"), header.get("preset"))
+    if theirs != (config.agent, config.task, config.preset):
+        raise SavibenchError(f"--stage-one-from {str(run)!r} is a run of {theirs[0]!r} on {theirs[1]!r} (preset "
+                             f"{theirs[2]!r}), not {config.agent!r} on {config.task!r} ({config.preset!r}).")
+    ablation = (header.get("config") or {}).get("ablation")
+    if ablation not in (None, config.ablation):
+        raise SavibenchError(f"--stage-one-from {str(run)!r} trained the ablation {ablation!r}; share the full "
+                             "model's stage 1 (a run without --ablation) or the same ablation's.")
+    done = folder.trained_steps()
+    if done < steps:
+        raise SavibenchError(f"--stage-one-from {str(run)!r}: its stage 1 has {done:,} of {steps:,} env steps; "
+                             f"finish it first (savibench train --agent {config.agent} --out {run} --resume).")
+    return folder.path
 
 
 def stage_one_result(run_dir: Path) -> str:
