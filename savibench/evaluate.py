@@ -180,6 +180,9 @@ def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[
     plugin = get_plugin(config.agent)
     task = load_task(config.task)  # the agent first: a refused checkpoint fails before episodes are built
     agent = make_agent(plugin.load(), config.checkpoint, task.name)
+    if getattr(agent, "perfect_stopping", False) and not config.perfect_stopping:
+        raise SavibenchError(f"agent {config.agent!r} has no STOP of its own (it trains with perfect stopping), so "
+                             "every episode would fail; evaluate it with --perfect-stopping.")
     runtime = TaskRuntime(task, sound_bank=config.sound_bank)
     episodes = _chosen_episodes(runtime, config.num_episodes)
     header = _header(config, runtime, agent, plugin, episodes)

@@ -205,6 +205,7 @@ def test_bad_input(tmp_path):
     (["eval", "--agent", "nobody"], "unknown agent 'nobody'"),
     (["eval", "--agent", "random", "--task", "nope"], "unknown task 'nope'"),
     (["scenes", "show", "cpu-test-99"], "out of range"),
+    (["eval", "--agent", "objectgoal", "--episodes", "1"], "has no STOP of its own"),  # 0 % Success otherwise
 ])
 def test_cli_errors_are_one_line(args, message):
     proc = subprocess.run([sys.executable, "-m", "savibench", *args], capture_output=True, text=True,
