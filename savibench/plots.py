@@ -43,7 +43,31 @@ def _agent_label(results: dict, with_task: bool) -> str:
         label += " + perfect stopping"
     if with_task:
         label += f" ({results['task']})"
-    return label + f": {results['aggregate']['success']['mean']:.1%} of {len(results['episodes'])}"
+    label += f": {results['aggregate']['success']['mean']:.1%} of {len(results['episodes'])}"
+    trained = _trained_on(results.get("budget") or {})
+    return f"{label} ({trained})" if trained else label
+
+
+def _trained_on(budget: dict) -> str:
+    """What a results file's agent was trained on, for a legend: '2.00M steps, seed 0' or '20k pairs, seed 1'."""
+    parts = []
+    if budget.get("training_pairs"):
+        parts.append(f"{budget['training_pairs'] / 1e3:g}k pairs")
+    elif budget.get("training_steps"):
+        parts.append(f"{budget['training_steps'] / 1e6:.2f}M steps")
+    if parts and budget.get("training_seed") is not None:
+        parts.append(f"seed {budget['training_seed']}")
+    return ", ".join(parts)
+
+
+def _made_on(runs: list[dict]) -> str:
+    """The preset, split, homes and acoustics of results files: 'cpu preset, test split, homes g4, acoustics a2'."""
+    def values(key: str, field=None) -> str:
+        found = {(r.get(key) or {}).get(field) if field else r.get(key) for r in runs}
+        return "/".join(sorted(str(v) for v in found if v is not None)) or "?"
+
+    return (f"{values('preset')} preset, {values('split')} split, homes {values('simulator', 'generator_version')}, "
+            f"acoustics {values('simulator', 'acoustics_version')}")
 
 
 def plot_silence(results_files: list[Path], out: Path) -> Path:
@@ -65,7 +89,7 @@ def plot_silence(results_files: list[Path], out: Path) -> Path:
     ax.set_ylim(bottom=0)
     ax.set_xlabel("silence ratio x = n* / sound duration (steps)")
     ax.set_ylabel("cumulative success (% of all episodes)")
-    ax.set_title(f"Cumulative success vs silence ratio on {', '.join(tasks)}\n"
+    ax.set_title(f"Cumulative success vs silence ratio on {', '.join(tasks)} ({_made_on(runs)})\n"
                  "y = % of all episodes that succeeded with silence ratio ≤ x", fontsize=9)
     ax.legend(fontsize=7, loc="lower right")
     ax.grid(alpha=0.3)

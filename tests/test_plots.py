@@ -51,6 +51,18 @@ def test_silence_plot_writes_a_png(tmp_path, results_files):
     assert_png(out)
 
 
+def test_the_silence_plot_says_what_each_curve_was_trained_on_and_where_it_was_made():
+    from savibench.plots import _made_on, _trained_on
+
+    assert _trained_on({"training_steps": 2000896, "training_seed": 0}) == "2.00M steps, seed 0"
+    assert _trained_on({"training_pairs": 20000, "training_steps": 0, "training_seed": 1}) == "20k pairs, seed 1"
+    assert _trained_on({}) == ""
+    run = {"preset": "cpu", "split": "test", "simulator": {"generator_version": "g4", "acoustics_version": "a2"}}
+    older = {**run, "simulator": {"generator_version": "g2", "acoustics_version": "a1"}}
+    assert _made_on([run]) == "cpu preset, test split, homes g4, acoustics a2"
+    assert _made_on([run, older]) == "cpu preset, test split, homes g2/g4, acoustics a1/a2"
+
+
 def test_replayed_path_ends_where_the_record_says(runtime, results_files):
     for record in load_results(results_files[0])["episodes"]:
         scene, poses = replay_path(runtime, record["episode_id"], record["actions"])
