@@ -408,3 +408,26 @@ def test_pointgoal_reads_the_goal_vector_and_its_sounding_variant_only_while_the
                     "sound_on": torch.tensor([True, False])}
     goal = policy.prepare(observations)["goal"]
     torch.testing.assert_close(goal, torch.tensor([[0.5, -0.2, 0.54, 1.0], [0.0, 0.0, 0.0, 0.0]]))
+
+
+def test_the_live_view_says_when_the_policy_stops_almost_at_once():
+    from rich.console import Console
+
+    from savibench.cli.train import TrainingView
+
+    def record(steps: int, episodes: int) -> dict:
+        return {"kind": "train", "steps": steps, "update_episodes": episodes, "steps_per_second": 100.0,
+                "success": 0.0, "spl": 0.0, "update": 1, "episodes": episodes, "reward": 0.0, "policy_loss": 0.0,
+                "value_loss": 0.0, "entropy": 1.0, "env_seconds": 1.0, "act_seconds": 1.0, "update_seconds": 1.0}
+
+    def shown(view: TrainingView) -> str:
+        console = Console(width=200, record=True)
+        console.print(view)
+        return console.export_text()
+
+    view = TrainingView("chen on distractor", 10_000)
+    view.add(record(2048, 20))
+    view.add(record(4096, 20))  # ~100-step episodes
+    assert "STOPs almost at once" not in shown(view)
+    view.add(record(6144, 700))  # ~3-step episodes
+    assert "episodes last 2.9 steps: the policy STOPs almost at once" in shown(view)

@@ -14,6 +14,7 @@ from rich.table import Table
 from rich.text import Text
 
 console = Console()
+STOPS_AT_ONCE = 5.0  # mean episode steps below which the live view says the policy collapsed onto STOP
 
 
 def _percent(value: float | None) -> str:
@@ -31,6 +32,7 @@ class TrainingView:
         self.title, self.total_steps = title, total_steps
         self.train: dict = {}
         self.val: dict = {}
+        self.episode_steps: float | None = None  # mean length of the episodes that ended in the last update
         self.started = time.perf_counter()
 
     def add(self, record: dict) -> None:
@@ -38,6 +40,8 @@ class TrainingView:
         if record["kind"] == "val":
             self.val = record
         else:
+            if self.train and record.get("update_episodes"):
+                self.episode_steps = (record["steps"] - self.train["steps"]) / record["update_episodes"]
             self.train = record
 
     def __rich__(self) -> Group:
@@ -61,6 +65,11 @@ class TrainingView:
         auxiliary = [f"{name} {_number(r.get(name))}" for name in r.get("auxiliary_losses", ())]
         if auxiliary:
             lines.append(Text("auxiliary losses: " + ", ".join(auxiliary)))
+        if self.episode_steps is not None and self.episode_steps < STOPS_AT_ONCE:
+            lines.append(Text(f"episodes last {self.episode_steps:.1f} steps: the policy STOPs almost at once "
+                              "(PPO's collapse onto STOP; it may recover, and --stop-warmup N guards a new run "
+                              "against it); each step is then an episode's first, so the env is slower",
+                              style="yellow"))
         if r.get("stop_warmup"):
             lines.append(Text("stop warm-up: the policy cannot STOP; the trainer STOPs on goal view points, so "
                               "training success here is not the policy's own", style="yellow"))
