@@ -349,6 +349,8 @@ def test_an_ablation_trains_stage_two_from_the_full_models_stage_one_and_its_bud
     stage_two.run()
     budget = SaviAgent(checkpoint=str(second_dir / "checkpoint.pt")).budget
     assert budget["training_stage_steps"] == [32, 32] and budget["training_steps"] == 64
+    walls = [load_checkpoint(folder / "checkpoint.pt")["wall_seconds"] for folder in (first_dir, second_dir)]
+    assert budget["training_wall_seconds"] == pytest.approx(sum(walls), abs=0.1)  # both stages' time, not the last's
     [(off, _)] = stage_runs(dataclasses.replace(ablation, ablation="off-policy"), tmp_path / "off", SaviAgent,
                             stage_one_from=full)
     assert off.reinit == (*SaviAgent.stage_two_reinit, "descriptor")  # its offline predictor, not stage 1's

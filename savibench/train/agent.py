@@ -106,7 +106,8 @@ class LearnedAgent(ABC):
         budget = {"training_steps": int(payload["steps"]) + sum(int(stage["steps"]) for stage in stages),
                   "training_task": payload.get("task"),
                   "training_preset": payload.get("preset"), "training_seed": config.get("seed"),
-                  "training_wall_seconds": round(float(payload.get("wall_seconds", 0.0)), 1),
+                  "training_wall_seconds": round(float(payload.get("wall_seconds", 0.0))
+                                                 + sum(float(stage.get("wall_seconds", 0.0)) for stage in stages), 1),
                   "training_workers": payload.get("world_size"),
                   "training_stop_warmup": int(config.get("stop_warmup") or 0)}
         if stages:  # a later stage: its budget counts every stage's env steps

@@ -109,6 +109,7 @@ def stage_record(checkpoint: str, payload: dict, freeze: tuple[str, ...], reinit
     digest = hashlib.sha256((path / CHECKPOINT_NAME if path.is_dir() else path).read_bytes()).hexdigest()
     earlier = list(payload.get("stages") or [])
     return [*earlier, {"steps": int(payload["steps"]), "task": payload.get("task"),
+                       "wall_seconds": round(float(payload.get("wall_seconds", 0.0)), 1),
                        "checkpoint_sha256": digest, "next_freeze": list(freeze), "next_reinit": list(reinit)}]
 
 
