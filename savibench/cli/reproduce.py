@@ -31,12 +31,12 @@ def reproduce_command(
     if not steps:
         console.print(f"nothing in {plan} matches --agent {agent or 'any'} --task {task or 'any'}.")
         return
-    console.print(f"{plan}: {len(steps)} steps, {loaded.preset} preset, {loaded.budget:,} env steps per learning "
-                  "agent", highlight=False)
+    done = [is_done(loaded, step) for step in steps]
+    console.print(f"{plan}: {len(steps)} steps ({sum(done)} done), {loaded.preset} preset, {loaded.budget:,} env "
+                  "steps per learning agent", highlight=False)
     if dry_run:
-        for step in steps:
-            mark = "# done: " if is_done(loaded, step) else ""
-            console.print(escape(f"{mark}{step.shell}"), highlight=False, soft_wrap=True)
+        for step, finished in zip(steps, done, strict=True):
+            console.print(escape(f"{'# done: ' if finished else ''}{step.shell}"), highlight=False, soft_wrap=True)
         return
     ran = run_plan(loaded, steps, say=lambda line: console.print(escape(line), highlight=False, soft_wrap=True))
     console.print(f"ran {ran} of {len(steps)} steps; the others were done already.")
