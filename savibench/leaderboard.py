@@ -381,16 +381,24 @@ def _flags(entry: dict) -> str:
     return "; ".join(flags)
 
 
-def budget_text(entry: dict) -> str:
-    """The training budget of a leaderboard entry or results file, e.g. ``0.91M steps (cpu preset, 1.5 h, seed 0)``."""
-    budget = entry.get("budget") or {}
+def budget_amount(budget: dict) -> str | None:
+    """How much training a results file's ``budget`` records: ``2.00M steps``, ``20k offline pairs``; None if none."""
     steps = budget.get("training_steps")
     if steps is None:
-        return "-"
+        return None
     text = f"{steps / 1e6:.2f}M steps" if steps >= 1e5 else f"{steps} steps"
     if budget.get("training_pairs"):  # trained offline (a supervised module), not with env steps
         pairs = f"{budget['training_pairs'] / 1e3:g}k offline pairs"
         text = f"{pairs} + {text}" if steps else pairs
+    return text
+
+
+def budget_text(entry: dict) -> str:
+    """The training budget of a leaderboard entry or results file, e.g. ``0.91M steps (cpu preset, 1.5 h, seed 0)``."""
+    budget = entry.get("budget") or {}
+    text = budget_amount(budget)
+    if text is None:
+        return "-"
     details = [f"{budget['training_preset']} preset"] if budget.get("training_preset") else []
     if budget.get("training_epochs"):
         details.append(f"{budget['training_epochs']} epochs")

@@ -22,7 +22,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from savibench.envs.runtime import TaskRuntime  # noqa: E402
 from savibench.errors import SavibenchError  # noqa: E402
 from savibench.figures import draw_scene_map, save_figure  # noqa: E402
-from savibench.leaderboard import replay_path, results_runtime  # noqa: E402
+from savibench.leaderboard import budget_amount, replay_path, results_runtime  # noqa: E402
 from savibench.results import load_results  # noqa: E402
 from savibench.sim.types import HEADING_VECTORS  # noqa: E402
 
@@ -49,25 +49,23 @@ def _agent_label(results: dict, with_task: bool) -> str:
 
 
 def _trained_on(budget: dict) -> str:
-    """What a results file's agent was trained on, for a legend: '2.00M steps, seed 0' or '20k pairs, seed 1'."""
-    parts = []
-    if budget.get("training_pairs"):
-        parts.append(f"{budget['training_pairs'] / 1e3:g}k pairs")
-    elif budget.get("training_steps"):
-        parts.append(f"{budget['training_steps'] / 1e6:.2f}M steps")
-    if parts and budget.get("training_seed") is not None:
-        parts.append(f"seed {budget['training_seed']}")
-    return ", ".join(parts)
+    """What a results file's agent was trained on, for a legend: '2.00M steps, seed 0' ('' if untrained)."""
+    amount = budget_amount(budget)
+    if not amount or amount == "0 steps":
+        return ""
+    return f"{amount}, seed {budget['training_seed']}" if budget.get("training_seed") is not None else amount
 
 
 def _made_on(runs: list[dict]) -> str:
     """The preset, split, homes and acoustics of results files: 'cpu preset, test split, homes g4, acoustics a2'."""
-    def values(key: str, field=None) -> str:
-        found = {(r.get(key) or {}).get(field) if field else r.get(key) for r in runs}
-        return "/".join(sorted(str(v) for v in found if v is not None)) or "?"
+    simulators = [run.get("simulator") or {} for run in runs]
 
-    return (f"{values('preset')} preset, {values('split')} split, homes {values('simulator', 'generator_version')}, "
-            f"acoustics {values('simulator', 'acoustics_version')}")
+    def joined(values) -> str:
+        return "/".join(sorted({str(v) for v in values if v is not None})) or "?"
+
+    return (f"{joined(r.get('preset') for r in runs)} preset, {joined(r.get('split') for r in runs)} split, "
+            f"homes {joined(s.get('generator_version') for s in simulators)}, "
+            f"acoustics {joined(s.get('acoustics_version') for s in simulators)}")
 
 
 def plot_silence(results_files: list[Path], out: Path) -> Path:

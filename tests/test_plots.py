@@ -55,7 +55,8 @@ def test_the_silence_plot_says_what_each_curve_was_trained_on_and_where_it_was_m
     from savibench.plots import _made_on, _trained_on
 
     assert _trained_on({"training_steps": 2000896, "training_seed": 0}) == "2.00M steps, seed 0"
-    assert _trained_on({"training_pairs": 20000, "training_steps": 0, "training_seed": 1}) == "20k pairs, seed 1"
+    offline = {"training_pairs": 20000, "training_steps": 0, "training_seed": 1}
+    assert _trained_on(offline) == "20k offline pairs, seed 1"
     assert _trained_on({}) == ""
     run = {"preset": "cpu", "split": "test", "simulator": {"generator_version": "g4", "acoustics_version": "a2"}}
     older = {**run, "simulator": {"generator_version": "g2", "acoustics_version": "a1"}}
