@@ -227,7 +227,6 @@ def _started(run: Path) -> bool:
 def trained(run: Path) -> bool:
     """Whether the run in ``run`` reached the budget its ``run.json`` names: env steps (``savibench train``; a
     two-stage run's final stage lives in ``run``) or epochs (``savibench data train``), by its last metrics line."""
-    from savibench.train import METRICS_FILE
     from savibench.train.run_dir import RunDirectory
 
     folder = RunDirectory(run)
@@ -235,9 +234,8 @@ def trained(run: Path) -> bool:
     if "steps" in config:
         return folder.trained_steps() >= config["steps"] > 0
     try:
-        epochs = [json.loads(line).get("epoch", 0) for line in (run / METRICS_FILE).read_text().splitlines()
-                  if line.strip()]
-    except (OSError, ValueError):
+        epochs = [record.get("epoch", 0) for record in folder.records()]
+    except ValueError:
         return False
     return "epochs" in config and bool(epochs) and epochs[-1] >= config["epochs"]
 

@@ -70,14 +70,17 @@ class RunDirectory:
         except (OSError, ValueError):
             return None
 
-    def trained_steps(self) -> int:
-        """Env steps of the last update in metrics.jsonl (0 before the first)."""
+    def records(self) -> list[dict]:
+        """metrics.jsonl's records in order ([] when there is none)."""
         try:
             lines = (self.path / METRICS_FILE).read_text().splitlines()
         except OSError:
-            return 0
-        records = [json.loads(line) for line in lines if line.strip()]
-        steps = [record["steps"] for record in records if record.get("kind") == "train"]
+            return []
+        return [json.loads(line) for line in lines if line.strip()]
+
+    def trained_steps(self) -> int:
+        """Env steps of the last update in metrics.jsonl (0 before the first)."""
+        steps = [record["steps"] for record in self.records() if record.get("kind") == "train"]
         return steps[-1] if steps else 0
 
     def write_header(self, header: dict) -> None:
