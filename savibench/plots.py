@@ -77,9 +77,13 @@ def plot_silence(results_files: list[Path], out: Path) -> Path:
     tasks = sorted({results["task"] for results in runs})
     right = max(float(x[-1]) for x, _ in curves) * 1.05
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=150)
-    for results, (x, y) in zip(runs, curves, strict=True):
-        ax.step(np.r_[0.0, x, right], np.r_[0.0, y, y[-1]] * 100, where="post",
-                label=_agent_label(results, with_task=len(tasks) > 1))
+    labels = [_agent_label(results, with_task=len(tasks) > 1) for results in runs]
+    for index, (x, y) in enumerate(curves):
+        twin = _first_equal_curve(curves[:index], (x, y))
+        label, style = labels[index], "-"
+        if twin is not None:  # drawn dashed on top of its twin, which it would otherwise hide
+            label, style = f"{label}; same curve as {runs[twin]['agent']['name']}", (0, (4, 3))
+        ax.step(np.r_[0.0, x, right], np.r_[0.0, y, y[-1]] * 100, where="post", label=label, linestyle=style)
     ax.axvline(1.0, color="gray", linestyle="--", linewidth=1)
     ax.text(1.02, 0.98, "sound ends before\nthe shortest path arrives", transform=ax.get_xaxis_transform(),
             fontsize=7, va="top", color="gray")
@@ -89,9 +93,18 @@ def plot_silence(results_files: list[Path], out: Path) -> Path:
     ax.set_ylabel("cumulative success (% of all episodes)")
     ax.set_title(f"Cumulative success vs silence ratio on {', '.join(tasks)} ({_made_on(runs)})\n"
                  "y = % of all episodes that succeeded with silence ratio ≤ x", fontsize=9)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="best")
     ax.grid(alpha=0.3)
     return save_figure(fig, out)
+
+
+def _first_equal_curve(earlier: list[tuple[np.ndarray, np.ndarray]], curve: tuple[np.ndarray, np.ndarray]
+                       ) -> int | None:
+    """The index of the first of ``earlier`` curves equal to ``curve`` (same points), or None."""
+    for index, (x, y) in enumerate(earlier):
+        if x.shape == curve[0].shape and np.array_equal(x, curve[0]) and np.array_equal(y, curve[1]):
+            return index
+    return None
 
 
 def _record(results: dict, episode_id: str, source: Path) -> dict:

@@ -51,6 +51,21 @@ def test_silence_plot_writes_a_png(tmp_path, results_files):
     assert_png(out)
 
 
+def test_a_curve_equal_to_an_earlier_one_is_drawn_dashed_and_named_in_the_legend(tmp_path, results_files,
+                                                                                   monkeypatch):
+    import savibench.plots as plots
+
+    figures = []
+    monkeypatch.setattr(plots, "save_figure", lambda fig, out: figures.append(fig) or out)
+    plots.plot_silence([results_files[0], results_files[1], results_files[0]], tmp_path / "silence.png")
+    ax = figures[0].axes[0]
+    labels = [text.get_text() for text in ax.get_legend().get_texts()]
+    styles = [line.get_linestyle() for line in ax.get_lines()[:3]]
+    assert "same curve as" not in labels[0] and "same curve as" not in labels[1]
+    assert labels[2].endswith("; same curve as scripted")
+    assert styles[:2] == ["-", "-"] and styles[2] == "--"
+
+
 def test_the_silence_plot_says_what_each_curve_was_trained_on_and_where_it_was_made():
     from savibench.plots import _made_on, _trained_on
 

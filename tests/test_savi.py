@@ -355,7 +355,8 @@ def test_an_ablation_trains_stage_two_from_the_full_models_stage_one_and_its_bud
                             stage_one_from=full)
     assert off.reinit == (*SaviAgent.stage_two_reinit, "descriptor")  # its offline predictor, not stage 1's
     for config, message in ((small_config("smt", updates=2), "is a run of 'savi'"),
-                            (small_config("savi", updates=2, memory_size=150), "is for an agent trained in two")):
+                            (small_config("savi", updates=2, memory_size=150), "is for an agent trained in two"),
+                            (small_config("savi", updates=2, ablation="gru"), "does not apply to the 'gru' ablation")):
         with pytest.raises(SavibenchError, match=message):
             stage_runs(config, tmp_path / "other", SMTAgent if config.agent == "smt" else SaviAgent,
                        stage_one_from=full)

@@ -127,6 +127,9 @@ def stage_runs(config, out: Path, agent_class: type, stage_one_from: Path | None
     once stage 1 has run. With ``stage_one_from``, only stage 2, from that run's finished stage 1. ``config`` is a
     :class:`~savibench.train.trainer.TrainConfig`."""
     if not two_stage(config, agent_class):
+        if stage_one_from is not None and config.ablation == "gru":
+            raise SavibenchError("--stage-one-from does not apply to the 'gru' ablation, which trains in one stage "
+                                 "(no memory); leave it out.")
         if stage_one_from is not None:
             raise SavibenchError(f"--stage-one-from is for an agent trained in two stages by one command "
                                  f"({config.agent!r} with these options is not): leave out --memory-size, "
