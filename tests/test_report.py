@@ -160,3 +160,31 @@ def test_a_descriptor_runs_homes_are_the_recorded_ones_else_its_folder_names():
     assert homes_of("runs/gan-unheard-cpu-g4a2-s0/best.pt", {}) == "g4"  # homes g4 with acoustics a2
     assert homes_of("runs/descriptor-category-g3-cpu-s0") == "g3"
     assert homes_of("runs/descriptor-location-cpu-s0") == "not recorded"
+
+
+def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp_path, small_results):
+    from savibench.reproduce import simulator_tag
+
+    root = _board(tmp_path, small_results)
+    tag = simulator_tag()
+
+    def run(name: str, config: dict, records: list[dict]) -> None:
+        folder = root / "runs" / name
+        folder.mkdir(parents=True)
+        (folder / "run.json").write_text(json.dumps({"stages": [], "config": config}))
+        (folder / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+
+    train = [{"kind": "train", "update": 1, "steps": 100, "wall_seconds": 1800.0, "update_episodes": 2,
+              "success": 0.5, "spl": 0.25, "reward": 1.0},
+             {"kind": "val", "update": 1, "steps": 100, "val_success": 0.125, "val_episodes": 8}]
+    run(f"chen-unheard-cpu-{tag}-s0", {"agent": "chen", "task": "unheard", "steps": 400}, train)
+    run(f"savi-unheard-cpu-{tag}-s0/stage-1", {"agent": "savi", "task": "unheard", "steps": 200}, train)
+    run("chen-unheard-cpu-g1a0-s0", {"agent": "chen", "task": "unheard", "steps": 400}, train)  # older homes
+    run(f"gan-unheard-cpu-{tag}-s0", {"agent": "gan", "epochs": 3}, [{"kind": "train", "epoch": 1}])  # offline
+    write_report(root)
+    markdown = (root / "REPORT.md").read_text()
+    assert f"(figures/training_{tag}.png)" in markdown and (root / "figures" / f"training_{tag}.png").is_file()
+    assert (f"| `runs/chen-unheard-cpu-{tag}-s0` | chen | unheard | 100 of 400 | 12.5% of 8 at 100 steps | 0.5 h |"
+            in markdown)
+    assert f"| `runs/savi-unheard-cpu-{tag}-s0` | savi | unheard | 100 of 200 (stage 1 of 2) |" in markdown
+    assert "g1a0" not in markdown and f"gan-unheard-cpu-{tag}" not in markdown.split("## Training curves")[1]

@@ -431,3 +431,31 @@ def test_the_live_view_says_when_the_policy_stops_almost_at_once():
     assert "STOPs almost at once" not in shown(view)
     view.add(record(6144, 700))  # ~3-step episodes
     assert "episodes last 2.9 steps: the policy STOPs almost at once" in shown(view)
+
+
+def test_a_two_stage_runs_curve_continues_stage_one_over_the_whole_budget(tmp_path):
+    from savibench.train.curves import read_run_metrics
+
+    def write(folder, records, stages=None):
+        folder.mkdir(parents=True)
+        (folder / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+        (folder / "run.json").write_text(json.dumps({"stages": stages or [], "config": {"steps": 40}}))
+
+    run = tmp_path / "savi"
+    write(run / "stage-1", [{"kind": "train", "update": 1, "steps": 10}, {"kind": "train", "update": 2, "steps": 20},
+                            {"kind": "val", "update": 2, "steps": 20, "val_success": 0.5}])
+    train, val, boundaries = read_run_metrics(run)  # stage 2 not started: stage 1 alone
+    assert [r["steps"] for r in train] == [10, 20] and boundaries == []
+    (run / "metrics.jsonl").write_text("")
+    (run / "run.json").write_text(json.dumps({"stages": [{"steps": 20}], "config": {"steps": 20}}))
+    assert [r["steps"] for r in read_run_metrics(run)[0]] == [10, 20]  # stage 2 has no update yet
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in (
+        {"kind": "train", "update": 1, "steps": 5}, {"kind": "val", "update": 1, "steps": 5, "val_success": 0.25})))
+    train, val, boundaries = read_run_metrics(run)
+    assert [r["steps"] for r in train] == [10, 20, 25] and [r["steps"] for r in val] == [20, 25]
+    assert boundaries == [20] and val[-1]["val_success"] == 0.25
+    single = tmp_path / "chen"
+    write(single, [{"kind": "train", "update": 1, "steps": 7}])
+    assert [r["steps"] for r in read_run_metrics(single)[0]] == [7] and read_run_metrics(single)[2] == []
+    with pytest.raises(SavibenchError, match="no metrics.jsonl"):
+        read_run_metrics(tmp_path / "nothing")

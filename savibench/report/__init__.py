@@ -4,10 +4,10 @@ From the files under a leaderboard folder alone (``TASK.json`` boards, the ``res
 entries, ``runs/`` and the hand-written ``findings.md``) it writes ``REPORT.md`` and the PNGs it links under
 ``figures/``: Tables 1-3 with 95 % scene-clustered intervals and the paper's numbers (:mod:`savibench.paper`)
 beside ours, the paper's claims as paired differences, Fig. 5, the goal descriptor's accuracy, the per-goal x
-distractor matrix, then ``findings.md`` verbatim. Every current-homes results file it uses must replay
-(:mod:`savibench.report.sources`). The markdown is a pure function of those files and the simulator's
-versions, so a second run writes it byte for byte again; :func:`check_report` says whether the committed one
-is stale.
+distractor matrix, the committed runs' training curves, then ``findings.md`` verbatim. Every current-homes
+results file it uses must replay (:mod:`savibench.report.sources`). The markdown is a pure function of those
+files and the simulator's versions, so a second run writes it byte for byte again; :func:`check_report` says
+whether the committed one is stale.
 
 Example::
 
@@ -28,6 +28,7 @@ from savibench.report.navigation import older_entries, other_entries, table1, ta
 from savibench.report.runs import runs_section
 from savibench.report.sections import Figure, descriptor_section, matrix_section, silence_section
 from savibench.report.sources import Sources, current_versions
+from savibench.report.training import training_section
 from savibench.sim.cache import atomic_write_bytes
 
 REPORT_NAME = "REPORT.md"
@@ -74,7 +75,7 @@ def build_report(root: Path, replay: bool = True) -> Report:
     lines += table1(sources) + table2(sources) + table3(sources) + older_entries(sources) + other_entries(sources)
     lines += claims_section(sources) + runs_section(sources)
     figures: list[Figure] = []
-    for section in (silence_section, descriptor_section, matrix_section):
+    for section in (silence_section, descriptor_section, matrix_section, training_section):
         section_lines, section_figures = section(sources)
         lines += section_lines
         figures += section_figures

@@ -5,7 +5,10 @@ validation points on top), episode reward, the PPO losses, the policy entropy, a
 stop warm-up (see :class:`~savibench.train.trainer.Trainer`) is shaded grey.
 A training curve point is the mean over the episodes that ended in that update; updates in which
 no episode ended leave a gap. :func:`plot_runs` overlays several runs (seeds, agents) on success,
-SPL, reward and mean episode length.
+SPL, reward, mean episode length and validation success.
+
+A two-stage run (SAVi's, SMT+Audio's) is read as one curve over its whole budget (:func:`read_run_metrics`):
+stage 1's records (``RUN/stage-1``) first, then the run's own, its steps counted after the earlier stages'.
 """
 
 from __future__ import annotations
@@ -43,6 +46,35 @@ def read_metrics(run_dir: str | Path) -> tuple[list[dict], list[dict]]:
     return train, [r for r in records if r.get("kind") == "val"]
 
 
+def read_run_metrics(run_dir: str | Path) -> tuple[list[dict], list[dict], list[int]]:
+    """The train and val records of a run across its training stages, and the env steps at which each later
+    stage began: stage 1's records (``RUN/stage-1``, when the run trained its own) first, then the run's own,
+    their steps counted after the earlier stages' (``run.json``'s ``stages``; a stage 1 shared from another run
+    through ``--stage-one-from`` counts too, though its records are that run's). A single-stage run reads as
+    :func:`read_metrics`, with no boundaries."""
+    from savibench.train.run_dir import RunDirectory
+    from savibench.train.stages import STAGE_ONE_DIR
+
+    run = Path(run_dir)
+    stage_one = run / STAGE_ONE_DIR
+    train, val, boundaries = [], [], []
+    if (stage_one / METRICS_FILE).is_file():
+        train, val = read_metrics(stage_one)
+    if not (run / METRICS_FILE).is_file() and train:
+        return train, val, boundaries  # stage 2 has not started
+    earlier = sum(int(stage["steps"]) for stage in (RunDirectory(run).header() or {}).get("stages") or [])
+    try:
+        own_train, own_val = read_metrics(run)
+    except SavibenchError:
+        if not train:
+            raise
+        return train, val, boundaries  # stage 2 started but has finished no update yet
+    if earlier:
+        boundaries.append(earlier)
+    shift = [{**record, "steps": record["steps"] + earlier} for record in own_train + own_val]
+    return train + shift[:len(own_train)], val + shift[len(own_train):], boundaries
+
+
 def _series(records: list[dict], key: str) -> tuple[np.ndarray, np.ndarray]:
     steps = np.array([r["steps"] for r in records], dtype=float)
     values = np.array([np.nan if r.get(key) is None else r[key] for r in records], dtype=float)
@@ -62,7 +94,7 @@ def smoothed(values: np.ndarray, window: int) -> np.ndarray:
 
 def plot_training(run_dir: str | Path, out: str | Path | None = None) -> Path:
     """Write the run's learning curves (PNG, default ``RUN_DIR/training.png``); returns the path."""
-    train, val = read_metrics(run_dir)
+    train, val, boundaries = read_run_metrics(run_dir)
     out = Path(out) if out is not None else Path(run_dir) / "training.png"
     window = max(1, len(train) // 20)
     fig, axes = plt.subplots(2, 3, figsize=(13, 7), dpi=120)
@@ -90,24 +122,34 @@ def plot_training(run_dir: str | Path, out: str | Path | None = None) -> Path:
     for ax in axes.flat:
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
+        for boundary in boundaries:
+            ax.axvline(boundary, color="gray", linestyle=":", linewidth=1)
         if warm:  # training success there counts the trainer's STOPs on view points, not the policy's
             ax.axvspan(0, max(warm), color="0.85", zorder=0, label="_stop warm-up")
     fig.suptitle(f"training run {Path(run_dir).resolve().name}"
+                 + (" (dotted: where stage 2 began)" if boundaries else "")
                  + (f" (grey: stop warm-up, the trainer STOPs on view points, to {max(warm) / 1e6:.2f}M steps)"
                     if warm else ""))
     return save_figure(fig, out)
 
 
-def plot_runs(run_dirs: list[str | Path], out: str | Path, labels: list[str] | None = None) -> Path:
-    """Overlay several runs' smoothed success, SPL, episode reward and episode length (PNG at ``out``)."""
-    runs = [read_metrics(run_dir)[0] for run_dir in run_dirs]
+def plot_runs(run_dirs: list[str | Path], out: str | Path, labels: list[str] | None = None,
+              title: str | None = None) -> Path:
+    """Overlay several runs' smoothed success, SPL, episode reward and episode length on training episodes, and
+    their validation success (PNG at ``out``); two-stage runs over both stages (:func:`read_run_metrics`)."""
+    runs = [read_run_metrics(run_dir) for run_dir in run_dirs]
     labels = labels or [Path(run_dir).resolve().name for run_dir in run_dirs]
-    fig, axes = plt.subplots(1, 4, figsize=(17, 4.2), dpi=120)
+    fig, axes = plt.subplots(1, 5, figsize=(21, 4.4), dpi=120)
     panels = (("success", "Success (%)", 100), ("spl", "SPL (%)", 100), ("reward", "episode reward", 1),
               ("length", "env steps per episode", 1))
-    for train, label in zip(runs, labels, strict=True):
+    for (train, val, _), label in zip(runs, labels, strict=True):
         window = max(1, len(train) // 20)
-        for ax, (key, title, scale) in zip(axes, panels, strict=True):
+        if val:
+            val_steps, val_success = _series(val, "val_success")
+            axes[4].plot(val_steps, val_success * 100, "o-", markersize=2.5, linewidth=1, label=label)
+        else:
+            axes[4].plot([], [], label=label)  # keeps the colours of the other panels
+        for ax, (key, title_, scale) in zip(axes, panels, strict=False):
             steps = np.array([r["steps"] for r in train], dtype=float)
             ended = np.array([r.get("update_episodes") or 0 for r in train], dtype=float)
             # Over each window: steps / episodes, or the mean over its episodes (not over its updates).
@@ -116,9 +158,12 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path, labels: list[str] | N
                 curve = np.where(smoothed(ended, window) > 0, smoothed(total, window) / smoothed(ended, window), np.nan)
             curve[: window - 1] = np.nan  # only whole windows: the first few episodes alone say little
             ax.plot(steps, curve * scale, label=label)
-            ax.set_title(f"{title}, training episodes")
+            ax.set_title(f"{title_}, training episodes")
+    axes[4].set_title("Success (%), validation episodes")
     for ax in axes:
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
     return save_figure(fig, out)

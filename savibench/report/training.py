@@ -1,0 +1,104 @@
+"""The report's training curves: every learning agent's committed run on the current homes and acoustics, on one
+figure, with a table of how far each run got and its last validation Success.
+
+A run is a folder under ``runs/`` named with the simulator's versions (``-g4a2-``, as ``savibench reproduce``
+names them) whose ``run.json`` (its own, or its ``stage-1``'s for a two-stage run whose stage 2 has not begun)
+was written by ``savibench train`` (a budget in env steps; offline ``savibench data train`` runs count epochs
+and are left out). Curves and numbers come from the committed ``metrics.jsonl`` files alone.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from savibench.report.navigation import markdown_table
+from savibench.report.sections import Figure
+from savibench.report.sources import Sources, current_versions
+
+COLUMNS = ("Run", "Agent", "Task", "Env steps trained", "Validation Success (last)", "Wall time")
+
+
+def _config(folder: Path) -> dict:
+    from savibench.train.run_dir import RunDirectory
+
+    return (RunDirectory(folder).header() or {}).get("config") or {}
+
+
+def _stage_folders(run: Path) -> list[Path]:
+    """The run's stage folders that ``savibench train`` wrote, in order: ``stage-1`` (if any), then the run."""
+    from savibench.train.stages import STAGE_ONE_DIR
+
+    return [folder for folder in (run / STAGE_ONE_DIR, run) if "steps" in _config(folder)]
+
+
+def training_runs(sources: Sources) -> list[Path]:
+    """The committed RL training runs made on the current homes and acoustics, by name."""
+    from savibench.reproduce import simulator_tag
+
+    runs = sources.runs()
+    tag = f"-{simulator_tag()}-"
+    if not runs.is_dir():
+        return []
+    return sorted(run for run in runs.iterdir() if run.is_dir() and tag in run.name and _stage_folders(run))
+
+
+def _steps_cell(run: Path, trained: int) -> str:
+    folders = _stage_folders(run)
+    budget = sum(int(_config(folder)["steps"]) for folder in folders)
+    stages = "" if len(folders) == 1 and folders[0] == run else f" (stage {len(folders)} of 2)"
+    return f"{trained:,} of {budget:,}{stages}"
+
+
+def _row(run: Path, train: list[dict], val: list[dict]) -> list[str]:
+    config = _config(_stage_folders(run)[-1])
+    last = val[-1] if val else None
+    validation = (f"{last['val_success']:.1%} of {last['val_episodes']} at {last['steps']:,} steps" if last
+                  else "not yet")
+    hours = sum(_last_wall(folder) for folder in _stage_folders(run)) / 3600
+    return [f"`runs/{run.name}`", config.get("agent", "?") + (f" ({config['ablation']})" if config.get("ablation")
+                                                               else ""),
+            config.get("task", "?"), _steps_cell(run, train[-1]["steps"] if train else 0), validation,
+            f"{hours:.1f} h"]
+
+
+def _last_wall(folder: Path) -> float:
+    from savibench.train.run_dir import RunDirectory
+
+    walls = [record.get("wall_seconds", 0.0) for record in RunDirectory(folder).records()
+             if record.get("kind") == "train"]
+    return float(walls[-1]) if walls else 0.0
+
+
+def _metrics(run: Path) -> tuple[list[dict], list[dict], list[int]] | None:
+    """The run's records over its stages (:func:`~savibench.train.curves.read_run_metrics`); None before its
+    first update."""
+    from savibench.errors import SavibenchError
+    from savibench.train.curves import read_run_metrics
+
+    try:
+        return read_run_metrics(run)
+    except SavibenchError:
+        return None
+
+
+def training_section(sources: Sources) -> tuple[list[str], list[Figure]]:
+    """The training curves of :func:`training_runs`, and a table of each run's progress."""
+    from savibench.reproduce import simulator_tag
+    from savibench.train.curves import plot_runs
+
+    lines = [f"## Training curves on the current homes ({current_versions()})", ""]
+    found = [(run, metrics) for run in training_runs(sources) if (metrics := _metrics(run)) is not None]
+    if not found:
+        return [*lines, "No training run on the current homes is committed under `runs/`.", ""], []
+    runs = [run for run, _ in found]
+    name = f"training_{simulator_tag()}.png"
+    title = f"Training runs on {current_versions()}: means over training episodes; validation Success"
+    figure = Figure(name, lambda out: plot_runs(runs, out, labels=[run.name for run in runs], title=title))
+    lines += [f"Every committed training run of a learning agent on these homes (`runs/*-{simulator_tag()}-*`), "
+              "from its `metrics.jsonl`: the first four panels are means over the training episodes that ended in "
+              "each update (trailing over a twentieth of the run), the last the validation Success the trainer "
+              "measured every 50 updates on 50 val episodes. A two-stage run reads as one curve over both stages. "
+              "Runs still training show how far they are; wall times were mostly taken on 2 shared cores, beside "
+              "other runs.", "", f"![training curves on {current_versions()}](figures/{name})", "",
+              *markdown_table(COLUMNS, [_row(run, train, val) for run, (train, val, _) in found]), ""]
+    return lines, [figure]
