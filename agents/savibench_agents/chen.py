@@ -17,7 +17,9 @@ reads the spectrogram as log levels (:func:`savibench.train.encoders.audio_level
 Shipped weights (``weights/chen-unheard-cpu.pt``, float16): seed 0 of ``savibench train --agent chen
 --task unheard --preset cpu --steps 2000000`` on homes g4 with acoustics a2 (the plan's budget,
 ``leaderboards/plan.toml``); ``savibench eval --agent chen`` uses them when no --checkpoint is given.
-Its run (metrics, resumable checkpoint) is ``leaderboards/runs/chen-unheard-cpu-g4a2-s0``.
+Its run (metrics, resumable checkpoint) is ``leaderboards/runs/chen-unheard-cpu-g4a2-s0``. On the distractor
+task, whose target category the policy reads as an extra input, it uses ``weights/chen-distractor-cpu.pt``
+instead: the same recipe with ``--task distractor`` (``leaderboards/runs/chen-distractor-cpu-g4a2-s0``).
 
     savibench train --agent chen --task unheard --preset cpu --out runs/chen
     savibench eval --agent chen --checkpoint runs/chen/best.pt --task unheard
@@ -70,6 +72,7 @@ class ChenAgent(LearnedAgent):
     version = "1.0"
     observation_keys: tuple[str, ...] = ("rgb", "depth", "spectrogram")
     default_checkpoint = shipped_weights("savibench_agents", "chen-unheard-cpu.pt")
+    task_checkpoints = {"distractor": shipped_weights("savibench_agents", "chen-distractor-cpu.pt")}
     privileged_keys: tuple[str, ...] = ()
 
     optional_observation_keys: tuple[str, ...] = ("category",)
