@@ -240,6 +240,26 @@ def trained(run: Path) -> bool:
     return "epochs" in config and bool(epochs) and epochs[-1] >= config["epochs"]
 
 
+def progress(step: Step) -> str | None:
+    """How far a started, unfinished train step has got, e.g. '768,000 env steps done (stage 1 of 2)' or 'epoch 2 of
+    4 done', by its runs' last metrics lines; None for another kind of step or one not started."""
+    from savibench.train.run_dir import RunDirectory
+    from savibench.train.stages import STAGE_ONE_DIR
+
+    if step.kind != "train":
+        return None
+    folders = [RunDirectory(f) for f in (step.output / STAGE_ONE_DIR, step.output) if (f / "run.json").is_file()]
+    configs = [(folder.header() or {}).get("config") or {} for folder in folders]
+    if not folders:
+        return None
+    if all("steps" in config for config in configs):
+        done = sum(folder.trained_steps() for folder in folders)
+        stage = f" (stage {len(folders)} of 2)" if (step.output / STAGE_ONE_DIR).is_dir() else ""
+        return f"{done:,} env steps done{stage}" if done else None
+    epochs = [record.get("epoch", 0) for record in folders[-1].records()]
+    return f"epoch {epochs[-1]} of {configs[-1].get('epochs', '?')} done" if epochs and epochs[-1] else None
+
+
 def _train_step(plan: Plan, entry: PlanEntry, seed: int, run: Path) -> Step | None:
     resume = ("--resume",) if _started(run) else ()
     if entry.train is not None:  # savibench's trainers all take --resume for a run folder they started

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from savibench.errors import SavibenchError
-from savibench.reproduce import PLAN_PATH, is_done, load_plan, plan_steps, run_plan, simulator_tag
+from savibench.reproduce import PLAN_PATH, is_done, load_plan, plan_steps, progress, run_plan, simulator_tag
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -100,11 +100,14 @@ def test_a_two_stage_run_resumes_from_stage_one_and_a_train_step_is_done_once_it
     plan = load_plan(write_plan(tmp_path, '[[entry]]\nagent = "savi"\ntasks = ["unheard"]\n'))
     train = plan_steps(plan)[0]
     assert "--resume" not in train.argv and not is_done(plan, train)
+    assert progress(train) is None
     _write_run(train.output / "stage-1", {"steps": 1500}, [{"kind": "train", "steps": 1024}])
     train = plan_steps(plan)[0]
     assert "--resume" in train.argv and not is_done(plan, train)  # stage 1 half-way: resumed, not done
+    assert progress(train) == "1,024 env steps done (stage 1 of 2)"
     _write_run(train.output, {"steps": 1500}, [{"kind": "train", "steps": 1024}, {"kind": "val", "steps": 1024}])
     assert not is_done(plan, train)  # stage 2 short of its budget
+    assert progress(train) == "2,048 env steps done (stage 2 of 2)"
     _write_run(train.output, {"steps": 1500}, [{"kind": "train", "steps": 1536}, {"kind": "val", "steps": 1536}])
     assert is_done(plan, train)
     assert run_plan(plan, [train], say=lambda line: None, run=lambda argv: pytest.fail("ran a finished run")) == 0
@@ -116,7 +119,7 @@ def test_an_offline_training_step_is_done_once_its_epochs_are(tmp_path):
     plan = load_plan(write_plan(tmp_path, body))
     train = plan_steps(plan)[0]
     _write_run(train.output, {"epochs": 2}, [{"epoch": 1}])
-    assert not is_done(plan, train)
+    assert not is_done(plan, train) and progress(train) == "epoch 1 of 2 done"
     _write_run(train.output, {"epochs": 2}, [{"epoch": 1}, {"epoch": 2}])
     assert is_done(plan, train) and "--resume" in plan_steps(plan)[0].argv
 

@@ -24,7 +24,7 @@ def reproduce_command(
 ) -> None:
     """Reproduce the leaderboards: every plan entry trained on one budget, evaluated and submitted. Stop it at
     any time; run it again and finished steps are skipped."""
-    from savibench.reproduce import is_done, load_plan, plan_steps, run_plan
+    from savibench.reproduce import is_done, load_plan, plan_steps, progress, run_plan
 
     loaded = load_plan(plan)
     steps = plan_steps(loaded, tuple(agent), tuple(task), tuple(seed))
@@ -36,7 +36,9 @@ def reproduce_command(
                   "steps per learning agent", highlight=False)
     if dry_run:
         for step, finished in zip(steps, done, strict=True):
-            console.print(escape(f"{'# done: ' if finished else ''}{step.shell}"), highlight=False, soft_wrap=True)
+            partial = None if finished else progress(step)
+            mark = "# done: " if finished else (f"# {partial}, resumes: " if partial else "")
+            console.print(escape(f"{mark}{step.shell}"), highlight=False, soft_wrap=True)
         return
     ran = run_plan(loaded, steps, say=lambda line: console.print(escape(line), highlight=False, soft_wrap=True))
     console.print(f"ran {ran} of {len(steps)} steps; the others were done already.")
