@@ -102,7 +102,7 @@ def _first_equal_curve(earlier: list[tuple[np.ndarray, np.ndarray]], curve: tupl
                        ) -> int | None:
     """The index of the first of ``earlier`` curves equal to ``curve`` (same points), or None."""
     for index, (x, y) in enumerate(earlier):
-        if x.shape == curve[0].shape and np.array_equal(x, curve[0]) and np.array_equal(y, curve[1]):
+        if np.array_equal(x, curve[0]) and np.array_equal(y, curve[1]):
             return index
     return None
 

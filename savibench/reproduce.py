@@ -243,15 +243,12 @@ def trained(run: Path) -> bool:
 def progress(step: Step) -> str | None:
     """How far a started, unfinished train step has got, e.g. '768,000 env steps done (stage 1 of 2)' or 'epoch 2 of
     4 done', by its runs' last metrics lines; None for another kind of step or one not started."""
-    from savibench.train.run_dir import RunDirectory
-    from savibench.train.stages import STAGE_ONE_DIR
+    from savibench.train.stages import STAGE_ONE_DIR, stage_folders
 
-    if step.kind != "train":
-        return None
-    folders = [RunDirectory(f) for f in (step.output / STAGE_ONE_DIR, step.output) if (f / "run.json").is_file()]
-    configs = [(folder.header() or {}).get("config") or {} for folder in folders]
+    folders = stage_folders(step.output) if step.kind == "train" else []
     if not folders:
         return None
+    configs = [(folder.header() or {}).get("config") or {} for folder in folders]
     if all("steps" in config for config in configs):
         done = sum(folder.trained_steps() for folder in folders)
         stage = f" (stage {len(folders)} of 2)" if (step.output / STAGE_ONE_DIR).is_dir() else ""

@@ -18,17 +18,13 @@ from savibench.report.sources import Sources, current_versions
 COLUMNS = ("Run", "Agent", "Task", "Env steps trained", "Validation Success (last)", "Wall time")
 
 
-def _config(folder: Path) -> dict:
-    from savibench.train.run_dir import RunDirectory
+def _stage_configs(run: Path) -> list[tuple[Path, dict]]:
+    """The (folder, configuration) of the run's stages that ``savibench train`` wrote, in order: ``stage-1`` (if
+    any), then the run (:func:`~savibench.train.stages.stage_folders`)."""
+    from savibench.train.stages import stage_folders
 
-    return (RunDirectory(folder).header() or {}).get("config") or {}
-
-
-def _stage_folders(run: Path) -> list[Path]:
-    """The run's stage folders that ``savibench train`` wrote, in order: ``stage-1`` (if any), then the run."""
-    from savibench.train.stages import STAGE_ONE_DIR
-
-    return [folder for folder in (run / STAGE_ONE_DIR, run) if "steps" in _config(folder)]
+    stages = [(folder.path, (folder.header() or {}).get("config") or {}) for folder in stage_folders(run)]
+    return [(folder, config) for folder, config in stages if "steps" in config]
 
 
 def training_runs(sources: Sources) -> list[Path]:
@@ -39,26 +35,21 @@ def training_runs(sources: Sources) -> list[Path]:
     tag = f"-{simulator_tag()}-"
     if not runs.is_dir():
         return []
-    return sorted(run for run in runs.iterdir() if run.is_dir() and tag in run.name and _stage_folders(run))
-
-
-def _steps_cell(run: Path, trained: int) -> str:
-    folders = _stage_folders(run)
-    budget = sum(int(_config(folder)["steps"]) for folder in folders)
-    stages = "" if len(folders) == 1 and folders[0] == run else f" (stage {len(folders)} of 2)"
-    return f"{trained:,} of {budget:,}{stages}"
+    return sorted(run for run in runs.iterdir() if run.is_dir() and tag in run.name and _stage_configs(run))
 
 
 def _row(run: Path, train: list[dict], val: list[dict]) -> list[str]:
-    config = _config(_stage_folders(run)[-1])
+    stages = _stage_configs(run)
+    config = stages[-1][1]
+    budget = sum(int(stage_config["steps"]) for _, stage_config in stages)
+    of_two = "" if len(stages) == 1 and stages[0][0] == run else f" (stage {len(stages)} of 2)"
     last = val[-1] if val else None
     validation = (f"{last['val_success']:.1%} of {last['val_episodes']} at {last['steps']:,} steps" if last
                   else "not yet")
-    hours = sum(_last_wall(folder) for folder in _stage_folders(run)) / 3600
-    return [f"`runs/{run.name}`", config.get("agent", "?") + (f" ({config['ablation']})" if config.get("ablation")
-                                                               else ""),
-            config.get("task", "?"), _steps_cell(run, train[-1]["steps"] if train else 0), validation,
-            f"{hours:.1f} h"]
+    hours = sum(_last_wall(folder) for folder, _ in stages) / 3600
+    agent = config.get("agent", "?") + (f" ({config['ablation']})" if config.get("ablation") else "")
+    return [f"`runs/{run.name}`", agent, config.get("task", "?"),
+            f"{train[-1]['steps'] if train else 0:,} of {budget:,}{of_two}", validation, f"{hours:.1f} h"]
 
 
 def _last_wall(folder: Path) -> float:

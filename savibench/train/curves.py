@@ -60,15 +60,11 @@ def read_run_metrics(run_dir: str | Path) -> tuple[list[dict], list[dict], list[
     train, val, boundaries = [], [], []
     if (stage_one / METRICS_FILE).is_file():
         train, val = read_metrics(stage_one)
-    if not (run / METRICS_FILE).is_file() and train:
-        return train, val, boundaries  # stage 2 has not started
+    own = run / METRICS_FILE
+    if train and not (own.is_file() and own.read_text().strip()):
+        return train, val, boundaries  # stage 2 has not started, or has finished no update yet
+    own_train, own_val = read_metrics(run)
     earlier = sum(int(stage["steps"]) for stage in (RunDirectory(run).header() or {}).get("stages") or [])
-    try:
-        own_train, own_val = read_metrics(run)
-    except SavibenchError:
-        if not train:
-            raise
-        return train, val, boundaries  # stage 2 started but has finished no update yet
     if earlier:
         boundaries.append(earlier)
     shift = [{**record, "steps": record["steps"] + earlier} for record in own_train + own_val]
@@ -149,7 +145,7 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path, labels: list[str] | N
             axes[4].plot(val_steps, val_success * 100, "o-", markersize=2.5, linewidth=1, label=label)
         else:
             axes[4].plot([], [], label=label)  # keeps the colours of the other panels
-        for ax, (key, title_, scale) in zip(axes, panels, strict=False):
+        for ax, (key, title_, scale) in zip(axes[:len(panels)], panels, strict=True):
             steps = np.array([r["steps"] for r in train], dtype=float)
             ended = np.array([r.get("update_episodes") or 0 for r in train], dtype=float)
             # Over each window: steps / episodes, or the mean over its episodes (not over its updates).

@@ -29,12 +29,20 @@ from pathlib import Path
 from torch import nn
 
 from savibench.errors import SavibenchError
-from savibench.train import BEST_NAME, CHECKPOINT_NAME
+from savibench.train import BEST_NAME, CHECKPOINT_NAME, RUN_FILE
 from savibench.train.checkpoint import load_checkpoint
+from savibench.train.run_dir import RunDirectory
 from savibench.train.scene_memory import STAGE_MEMORY
 
 STAGE_ONE_SHARE = 0.5  # of the env-step budget, for stage 1 of a two-stage agent (the rest is stage 2's)
 STAGE_ONE_DIR = "stage-1"  # stage 1's run directory inside OUT
+
+
+def stage_folders(run: Path) -> list[RunDirectory]:
+    """The run directories of a run's own stages that hold a ``run.json``, in order: ``RUN/stage-1`` (a two-stage
+    run's), then ``RUN``."""
+    return [RunDirectory(folder) for folder in (Path(run) / STAGE_ONE_DIR, Path(run)) if folder.joinpath(
+        RUN_FILE).is_file()]
 
 
 def check_parts(policy: nn.Module, names: tuple[str, ...], option: str) -> dict[str, nn.Module]:
