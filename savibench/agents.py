@@ -26,6 +26,9 @@ The protocol, batched over the envs of one evaluation::
 
             ``observations`` are batched in the order of ``env_indices`` (B, ...); ``privileged``
             holds, per slot, only the declared keys of info["privileged"] (one of PRIVILEGED_KEYS).'''
+        def episode_stats(self, env_index: int) -> dict[str, int | float]:
+            '''Optional: counts of the episode in slot env_index, asked as it ends and kept in its results
+            record as "agent_stats" (AV-WaN's sounding steps and decisions, for the temporal gap).'''
 
 An agent with ``trains = True`` also provides what ``savibench train`` needs (subclassing
 :class:`savibench.train.agent.LearnedAgent` gives all of it but ``build_policy``)::

@@ -156,10 +156,24 @@ def run_episodes(agent, runtime: TaskRuntime, episodes: list, seed: int, perfect
                 still.append(slot)
                 continue
             state = batch.states[slot]
-            on_record({"episode_id": state.episode.episode_id, "scene_id": state.episode.scene_id,
-                       "actions": info["actions"], **episode_metrics(batch.outcome(slot))})
+            record = {"episode_id": state.episode.episode_id, "scene_id": state.episode.scene_id,
+                      "actions": info["actions"], **episode_metrics(batch.outcome(slot))}
+            if hasattr(agent, "episode_stats"):
+                record["agent_stats"] = agent.episode_stats(slot)
+            on_record(record)
             free.append(slot)
         active = still
+
+
+def temporal_gap(records: list[dict]) -> float | None:
+    """The share of sounding env steps on which the agent's policy was not asked, over ``records`` whose
+    ``agent_stats`` count ``sounding_steps`` and ``sounding_decisions`` (AV-WaN's; the SAVi paper's "temporal
+    gaps" between waypoints). None when no record counts them or nothing sounded."""
+    counted = [r["agent_stats"] for r in records if "sounding_steps" in r.get("agent_stats", {})]
+    steps = sum(stats["sounding_steps"] for stats in counted)
+    if steps == 0:
+        return None
+    return 1.0 - sum(stats["sounding_decisions"] for stats in counted) / steps
 
 
 def evaluate(config: EvalConfig, out: Path | None = None, on_progress: Callable[[dict], None] | None = None,

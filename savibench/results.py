@@ -21,7 +21,7 @@ A results file says what produced every number in it::
       "aggregate": {"success": {"mean", "ci_low", "ci_high"}, "spl": ..., "sna": ..., "dtg": ..., "sws": ...,
                     "normalized_dtg": ..., "silence_ratio": ...},
       "episodes": [{"episode_id", "scene_id", "actions": [..], "success", "spl", "sna", "dtg", "sws",
-                    "normalized_dtg", "silence_ratio"}, ...]
+                    "normalized_dtg", "silence_ratio", "agent_stats" (optional: the agent's own counts)}, ...]
     }
 
 Metrics are fractions (Success 0.25 is 25 %); DTG is in metres. Intervals are 95 % bootstraps

@@ -19,7 +19,7 @@ from savibench_agents.avwan import MASKED_LOGIT, AvwanAgent
 from savibench.envs.runtime import TaskRuntime
 from savibench.envs.vector import BatchedAudioNavEnv
 from savibench.errors import SavibenchError
-from savibench.evaluate import run_episodes
+from savibench.evaluate import run_episodes, temporal_gap
 from savibench.mapping import LATTICE_STEPS, OBSTACLE, lattice_pose, received_intensity
 from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
 from savibench.sim.audio import spectrogram
@@ -266,8 +266,17 @@ def test_a_trained_checkpoint_evaluates_step_by_step_and_reports_its_temporal_ga
     records = []
     run_episodes(agent, runtime, runtime.episodes, 0, False, 1, records.append)
     assert len(records) == 1 and len(records[0]["actions"]) >= 1
-    gap = agent.temporal_gap
-    assert gap is None or 0.0 <= gap < 1.0
+    stats = records[0]["agent_stats"]
+    assert 0 < stats["sounding_decisions"] <= stats["sounding_steps"] <= len(records[0]["actions"])
+    gap = temporal_gap(records)
+    assert gap == 1.0 - stats["sounding_decisions"] / stats["sounding_steps"]
+
+
+def test_the_temporal_gap_pools_the_sounding_steps_of_every_episode_that_counts_them():
+    records = [{"agent_stats": {"sounding_steps": 30, "sounding_decisions": 3}},
+               {"agent_stats": {"sounding_steps": 10, "sounding_decisions": 5}}, {}]
+    assert temporal_gap(records) == 1.0 - 8 / 40  # pooled over steps, not a mean of per-episode gaps (0.7)
+    assert temporal_gap([{}, {"agent_stats": {"sounding_steps": 0, "sounding_decisions": 0}}]) is None
 
 
 def test_a_checkpoint_of_other_maps_is_refused_in_one_line(trained, tmp_path):

@@ -10,7 +10,9 @@ policy as crops turned to the agent's heading.
 *Actions*: 81 waypoints 1 m apart around the agent, masked where the planner cannot reach them on the map
 (which covers AV-WaN's obstacle mask; unexplored counts as free); the centre is STOP. A waypoint runs up to 10
 env steps (:class:`~savibench.train.waypoints.WaypointWalker`). The policy is asked only when an option ends,
-so it hears the audio only then: :attr:`AvwanAgent.temporal_gap` is the share of sounding steps it did not hear.
+so it hears the audio only then: :meth:`AvwanAgent.episode_stats` counts each episode's sounding steps and those
+the policy decided on, kept in every results record, and :func:`savibench.evaluate.temporal_gap` is the share of
+sounding steps it did not hear (``savibench eval`` prints it).
 
 *Network*: a geometric-map CNN (obstacle and explored channels), an acoustic-map CNN on log intensities and the
 audio CNN on the spectrogram (:class:`savibench.train.encoders.AudioEncoder`), concatenated (with the target's
@@ -189,25 +191,17 @@ class AvwanAgent(LearnedAgent):
                  training_steps: int | None = None):
         super().__init__(checkpoint, policy, training_steps)
         self.walkers: dict[int, WaypointWalker] = {}
-        self._sounding = np.zeros(2, dtype=np.int64)  # finished episodes' (sounding steps, decided on)
 
     def begin_episode(self, env_index: int, seed: int) -> None:
         """A new episode in slot ``env_index``: blank maps, no waypoint, a fresh GRU state and sampler."""
         super().begin_episode(env_index, seed)
-        self._retire(env_index)
         self.walkers[env_index] = WaypointWalker(self.policy.maps)
 
-    def _retire(self, env_index: int) -> None:
-        old = self.walkers.pop(env_index, None)
-        if old is not None:
-            self._sounding += (old.sounding_steps, old.sounding_decisions)
-
-    @property
-    def temporal_gap(self) -> float | None:
-        """The share of sounding env steps so far on which the policy was not asked (None before any sounded)."""
-        steps, decided = self._sounding + np.sum([(w.sounding_steps, w.sounding_decisions)
-                                                  for w in self.walkers.values()], axis=0, dtype=np.int64)
-        return None if steps == 0 else 1.0 - decided / steps
+    def episode_stats(self, env_index: int) -> dict[str, int]:
+        """The episode in slot ``env_index`` so far: its sounding env steps and how many of them began a waypoint
+        (the policy's only look at the audio); :func:`savibench.evaluate.temporal_gap` sums them."""
+        walker = self.walkers[env_index]
+        return {"sounding_steps": walker.sounding_steps, "sounding_decisions": walker.sounding_decisions}
 
     @torch.inference_mode()
     def act(self, env_indices: list[int], observations: dict[str, np.ndarray], privileged: list[dict]) -> np.ndarray:

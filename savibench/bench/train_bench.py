@@ -29,7 +29,7 @@ from torch.utils.flop_counter import FlopCounterMode
 from savibench.agents import get_plugin
 from savibench.envs.runtime import TaskRuntime
 from savibench.errors import SavibenchError
-from savibench.evaluate import run_episodes
+from savibench.evaluate import run_episodes, temporal_gap
 from savibench.train.scene_memory import STAGE_MEMORY
 from savibench.train.trainer import TrainConfig, Trainer
 
@@ -120,11 +120,12 @@ def _temporal_gap(trainer: Trainer, episodes: int) -> float | None:
     """The share of sounding env steps on which the trained policy was not asked, over ``episodes`` val episodes
     (None if the agent does not count it or nothing sounded)."""
     agent = trainer.agent_class.from_policy(trainer.policy, observation_keys=trainer.observation_keys)
-    if not hasattr(agent, "temporal_gap") or episodes < 1:
+    if not hasattr(agent, "episode_stats") or episodes < 1:
         return None
     runtime = TaskRuntime(trainer.config.task, split="val", episode_count=episodes)
-    run_episodes(agent, runtime, runtime.episodes, trainer.config.seed, False, episodes, lambda record: None)
-    return agent.temporal_gap
+    records: list[dict] = []
+    run_episodes(agent, runtime, runtime.episodes, trainer.config.seed, False, episodes, records.append)
+    return temporal_gap(records)
 
 
 def _peak_memory_mb(who: int) -> float:

@@ -66,7 +66,7 @@ def eval_command(
                                      "the spectrogram) to see whether it uses it; repeatable. Not for leaderboards."),
 ) -> None:
     """Evaluate an agent on a task: progress, a metrics table with 95% intervals and a results file."""
-    from savibench.evaluate import EvalConfig, evaluate
+    from savibench.evaluate import EvalConfig, evaluate, temporal_gap
 
     rank, world = 0, 1
     if distributed:
@@ -98,6 +98,9 @@ def eval_command(
                            on_start=lambda n: bar.update(handle, total=n), overwrite=overwrite)
     if rank == 0:
         console.print(results_table(results))
+        gap = temporal_gap(results["episodes"])
+        if gap is not None:
+            console.print(f"temporal gap: the policy was not asked on {gap:.1%} of the sounding steps")
         console.print(f"results written to {out}")
     if distributed:
         import torch.distributed as dist
