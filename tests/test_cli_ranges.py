@@ -39,6 +39,7 @@ def test_eval_refuses_out_of_range_numbers_before_playing(monkeypatch, tmp_path,
     (["--steps", "0"], "--steps 0 must be at least 1"),
     (["--val-episodes", "0"], "--val-episodes 0 must be at least 1"),
     (["--val-every", "-1"], "--val-every -1 must be at least 0"),
+    (["--threads", "0"], "--threads 0 must be at least 1"),
 ])
 def test_train_refuses_out_of_range_numbers_before_training(monkeypatch, tmp_path, args, message):
     import savibench.train.trainer as trainer

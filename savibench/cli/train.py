@@ -113,6 +113,9 @@ def train_command(
     category_checkpoint: Path = typer.Option(None, "--category-checkpoint", help="savi: the pretrained category "
                                              "predictor (a `savibench data train --module category` best.pt; "
                                              "default: the shipped one)."),
+    threads: int = typer.Option(None, "--threads", help="Torch threads of the policy (default: one per core, "
+                                "split between torchrun workers). Give 1 when another job shares a 2-core machine: "
+                                "threads that wait for a busy core cost more than they compute."),
 ) -> None:
     """Train a learning agent with PPO; under `torchrun --nproc_per_node=P` with DD-PPO over P workers.
 
@@ -129,7 +132,8 @@ def train_command(
 
     for option, value, minimum in (("--steps", steps, 1), ("--envs", envs, 1), ("--seed", seed, 0),
                                    ("--episodes", episodes, 1), ("--val-every", val_every, 0),
-                                   ("--val-episodes", val_episodes, 1), ("--stop-warmup", stop_warmup, 0)):
+                                   ("--val-episodes", val_episodes, 1), ("--stop-warmup", stop_warmup, 0),
+                                   ("--threads", threads, 1)):
         check_at_least(option, value, minimum)
     config = TrainConfig(agent=agent, task=task, preset=preset, steps=steps, num_envs=envs, seed=seed,
                          episodes=episodes, val_every=val_every, val_episodes=val_episodes, device=device,
@@ -137,6 +141,10 @@ def train_command(
                          freeze=tuple(freeze), reinit=tuple(reinit), memory_size=memory_size, ablation=ablation,
                          category_checkpoint=str(category_checkpoint) if category_checkpoint else None)
     workers = Workers.from_environment(device)
+    if threads is not None:
+        import torch
+
+        torch.set_num_threads(threads)
     try:
         runs = stage_runs(config, out, get_plugin(agent).load(), stage_one_from)
         for index, (stage_config, stage_out) in enumerate(runs):
