@@ -32,6 +32,7 @@ FORWARD that left the pose unchanged), replan, and return the first action towar
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -113,7 +114,8 @@ class OccupancyMap:
         blocked = cells[blocking]
         fresh = blocked[~self.obstacle[blocked[:, 0], blocked[:, 1]]]
         self.obstacle[blocked[:, 0], blocked[:, 1]] = True
-        low_corner, high_corner = cells.min(axis=0), cells.max(axis=0)
+        low_corner = np.array([cells[:, 0].min(), cells[:, 1].min()])  # per column: faster than axis=0
+        high_corner = np.array([cells[:, 0].max(), cells[:, 1].max()])
         if self.bounds is not None:
             low_corner = np.minimum(low_corner, self.bounds[::2])
             high_corner = np.maximum(high_corner, self.bounds[1::2])
@@ -129,8 +131,9 @@ class OccupancyMap:
         :func:`egocentric_cells`; AV-WaN's policy input). Cells beyond the map are UNEXPLORED."""
         cells, inside = egocentric_cells(pose, size, self.cell_size, self.centre, self.size)
         crop = np.full(size * size, UNEXPLORED, dtype=np.int8)
-        a, b = cells[inside, 0], cells[inside, 1]
-        crop[inside] = np.where(self.obstacle[a, b], OBSTACLE, np.where(self.explored[a, b], FREE, UNEXPLORED))
+        flat = (cells[:, 0] * self.size + cells[:, 1])[inside]  # flat indices: one gather per layer
+        obstacle, explored = self.obstacle.ravel()[flat], self.explored.ravel()[flat]
+        crop[inside] = np.where(obstacle, OBSTACLE, np.where(explored, FREE, UNEXPLORED))
         return crop.reshape(size, size)
 
 
@@ -138,16 +141,38 @@ def egocentric_cells(pose: np.ndarray, size: int, cell_size: float, centre: int,
                      ) -> tuple[np.ndarray, np.ndarray]:
     """The cells of a (size, size) crop of a start-frame grid around the agent at ``pose``, turned to its
     heading: the agent in crop cell (size // 2, size // 2) facing row 0, its right towards the last column.
-    Returns (size*size, 2) grid indices, row-major, and whether each lies on the grid."""
+    Returns (size*size, 2) grid indices, row-major, and whether each lies on the grid.
+
+    A pose on the grid's cell centres (every lattice pose: cells divide 1 m) takes the crop's integer offsets
+    turned by its whole quarter turns; any other pose rounds each turned offset from its own position. The two
+    agree wherever both apply: the turned offsets are whole cells, so rounding never meets a tie."""
     if size < 1:
         raise SavibenchError(f"a crop needs a size of at least 1 cell, got {size}.")
     pose = np.asarray(pose, dtype=np.float64)
-    quarter_turns = np.rint(pose[2] / (np.pi / 2)) * (np.pi / 2)  # exact quarter turns: no resampling
-    ahead, right = np.meshgrid(size // 2 - np.arange(size), np.arange(size) - size // 2, indexing="ij")
-    offsets = np.stack([ahead.ravel(), right.ravel()], axis=1) * cell_size
-    where = pose[:2] + offsets @ heading_rotation(np.array([quarter_turns]))[0].T
-    cells = np.rint(where / cell_size).astype(np.int64) + centre
+    quarter_turns = int(np.rint(pose[2] / (np.pi / 2)))  # exact quarter turns: no resampling
+    scaled = pose[:2] / cell_size
+    if np.all(np.abs(scaled - np.rint(scaled)) < 1e-6):
+        here = np.rint(scaled).astype(np.int64) + centre
+        cells = here + _turned_offsets(size, quarter_turns % 4)
+        if here.min() - size // 2 >= 0 and here.max() + size // 2 < grid_size:  # the whole crop is on the grid
+            return cells, np.ones(len(cells), dtype=bool)
+    else:
+        offsets = _turned_offsets(size, 0) * cell_size
+        where = pose[:2] + offsets @ heading_rotation(np.array([quarter_turns * (np.pi / 2)]))[0].T
+        cells = np.rint(where / cell_size).astype(np.int64) + centre
     return cells, ((cells >= 0) & (cells < grid_size)).all(axis=1)
+
+
+@functools.lru_cache(maxsize=32)
+def _turned_offsets(size: int, quarter_turns: int) -> np.ndarray:
+    """(size*size, 2) int64 (forward, rightward) cell offsets of a crop's cells from the agent's, row-major,
+    turned by ``quarter_turns`` (0..3) to the left: R(h) of :func:`heading_rotation` with its exact entries."""
+    ahead, right = np.meshgrid(size // 2 - np.arange(size), np.arange(size) - size // 2, indexing="ij")
+    cos, sin = ((1, 0), (0, 1), (-1, 0), (0, -1))[quarter_turns]
+    ahead, right = ahead.ravel(), right.ravel()
+    offsets = np.stack([cos * ahead + sin * right, cos * right - sin * ahead], axis=1).astype(np.int64)
+    offsets.flags.writeable = False
+    return offsets
 
 
 def received_intensity(spectrogram: np.ndarray) -> float:

@@ -23,6 +23,7 @@ from savibench.mapping import (
     Navigator,
     OccupancyMap,
     depth_points,
+    egocentric_cells,
     received_intensity,
 )
 from savibench.planning import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
@@ -80,6 +81,20 @@ def test_depth_points_back_project_a_flat_wall():
     assert np.abs(points[:, 1]).max() == pytest.approx(3.0 * 63 / 64)  # 90° field of view: ±3 m at 3 m
     assert points[:, 2].min() == pytest.approx(1.5 - 3.0 * 63 / 64) and points[:, 2].max() > 4.4
     assert len(depth_points(NOTHING_SEEN)) == 0
+
+
+@pytest.mark.parametrize("size", [9, 20, 21])
+@pytest.mark.parametrize("quarter_turns", [-1, 0, 1, 2, 3])
+def test_a_lattice_pose_crops_the_cells_that_rounding_each_turned_offset_gives(size, quarter_turns):
+    # The lattice fast path (whole-cell offsets turned exactly) against the general path, forced by a pose
+    # 0.1 mm off the lattice, which rounds to the same cells; near the grid's edge some cells fall off it.
+    for forward, right in ((0.0, 0.0), (3.0, -2.0), (-4.0, 4.0), (5.0, -5.0)):
+        pose = np.array([forward, right, quarter_turns * QUARTER, 0.0])
+        nudged = pose + np.array([1e-4, -1e-4, 0.0, 0.0])
+        fast, fast_inside = egocentric_cells(pose, size, 0.1, 50, 101)
+        general, general_inside = egocentric_cells(nudged, size, 0.1, 50, 101)
+        np.testing.assert_array_equal(fast, general)
+        np.testing.assert_array_equal(fast_inside, general_inside)
 
 
 def test_the_egocentric_crop_turns_with_the_agent():

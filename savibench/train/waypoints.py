@@ -32,6 +32,7 @@ audio only at decisions).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,7 +87,8 @@ def pooled_states(states: np.ndarray, pool: int) -> np.ndarray:
     if pool == 1:
         return states
     side = states.shape[0] // pool
-    return states[: side * pool, : side * pool].reshape(side, pool, side, pool).max(axis=(1, 3))
+    blocks = [states[i : side * pool : pool, j : side * pool : pool] for i in range(pool) for j in range(pool)]
+    return functools.reduce(np.maximum, blocks)  # the blocks' maximum, one strided slice per offset (fast)
 
 
 class WaypointWalker:
