@@ -377,6 +377,25 @@ def test_training_benchmark_reports_its_figures():
     assert 0.0 < shares["env_busy"] < 1.0
 
 
+def test_the_policys_preparation_of_its_inputs_is_not_counted_as_waiting_for_the_env(monkeypatch):
+    """A stage-2 memory policy encodes each observation in ``prepare``: the learner's own work, which the
+    rollout's "waiting for env" share once swallowed (SMT's 51 % wait against a worker busy 9 %)."""
+    import time
+
+    from savibench.bench.train_bench import run_train_bench
+    from savibench.train.policy import RecurrentActorCritic
+
+    prepare = RecurrentActorCritic.prepare
+
+    def slow_prepare(self, observations):
+        time.sleep(0.02)
+        return prepare(self, observations)
+
+    monkeypatch.setattr(RecurrentActorCritic, "prepare", slow_prepare)
+    r = run_train_bench(agent="objectgoal", num_envs=2, episodes=1, updates=1, warmup=0, threads=1)
+    assert r["shares"]["act"] > 2 * r["shares"]["env"]
+
+
 def test_chen_reads_the_target_category_where_the_task_gives_it(trained_run, tmp_path):
     from savibench_agents.chen import ChenAgent
 

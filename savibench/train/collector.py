@@ -89,6 +89,7 @@ class RolloutCollector:
         self.stop_override = bool(getattr(agent_class, "perfect_stopping", False))
         self.env: EnvGroups | None = None
         self.collected = 0
+        self.waited = 0.0  # seconds of the current rollout spent waiting for the env worker
 
     def start(self, seeds: list[int], extra_labels: tuple[str, ...] = ()) -> None:
         """Build the envs, reset group g with ``seeds[g]``, and start a fresh storage (``extra_labels``: facts
@@ -101,6 +102,7 @@ class RolloutCollector:
                                                [group.stop - group.start for group in self.groups], spec.agent,
                                                spec.preset))
         resets = [self.env.reset(g, seeds[g]) for g in range(len(self.groups))]
+        self.env.busy_seconds()  # the worker's busy time counts from the first rollout, not its first-use builds
         self.state = self.policy.initial_state(spec.num_envs)
         self._sent = [np.full(g.stop - g.start, NO_PREVIOUS_ACTION) for g in self.groups]
         first = [self._inputs(*reset, self._sent[g]) for g, reset in enumerate(resets)]
@@ -141,9 +143,13 @@ class RolloutCollector:
 
     def _received(self, group: int, ended: list[dict]) -> tuple:
         """Collect one group's step from the env worker: its next inputs, labels, masks and rewards; ended
-        episodes' metrics are appended to ``ended`` and the env steps taken are counted."""
+        episodes' metrics are appended to ``ended``, the env steps taken are counted, and the seconds spent
+        waiting for the worker's reply (only that: preparing the inputs is the policy's time) are added to
+        :attr:`waited`."""
         envs = self.groups[group]
+        wait_start = time.perf_counter()
         observations, rewards, terminated, truncated, infos = self.env.step_wait(group)
+        self.waited += time.perf_counter() - wait_start
         done = terminated | truncated
         returns = self.returns[envs]
         returns += rewards
@@ -183,7 +189,7 @@ class RolloutCollector:
 
     def _fill(self, update: int, override: bool, ended: list[dict]) -> float:
         """The pipelined steps of one rollout; seconds spent waiting for the env."""
-        storage, waited = self.storage, 0.0
+        storage, self.waited = self.storage, 0.0
         inputs, masks = storage.current()
         labels = {key: value[storage.steps] for key, value in storage.labels.items()}
         acted = [self._act(g, select_envs(inputs, envs), select_envs(labels, envs), masks[envs], override)
@@ -192,9 +198,7 @@ class RolloutCollector:
             more = step + 1 < storage.num_steps and not self.workers.should_preempt(update, step + 1, storage.num_steps)
             received, following = [], []
             for group in range(len(self.groups)):
-                wait_start = time.perf_counter()
                 received.append(self._received(group, ended))
-                waited += time.perf_counter() - wait_start
                 if more:
                     following.append(self._act(group, *received[-1][:3], override))
             actions, log_probs, values = (torch.cat(part) for part in zip(*acted, strict=True))
@@ -205,4 +209,4 @@ class RolloutCollector:
             acted = following
             if not more:
                 break
-        return waited
+        return self.waited
