@@ -279,12 +279,24 @@ def _checkpoint(entry: PlanEntry, run: Path) -> str | None:
     return str(run / "checkpoint.pt") if _learns(entry.agent) else None
 
 
+NO_ABLATION = "none"  # the --ablation filter's name for the entries without an ablation (the full models)
+
+
 def plan_steps(plan: Plan, agents: tuple[str, ...] = (), tasks: tuple[str, ...] = (),
-               seeds: tuple[int, ...] = ()) -> list[Step]:
-    """Every command of ``plan`` in order (only those of ``agents``, ``tasks`` and ``seeds`` when given)."""
+               seeds: tuple[int, ...] = (), ablations: tuple[str, ...] = ()) -> list[Step]:
+    """Every command of ``plan`` in order (only those of ``agents``, ``tasks``, ``seeds`` and ``ablations`` when
+    given; the ablation :data:`NO_ABLATION` selects the entries without one). An ablation no entry of the plan
+    names is refused in one line that lists those it names."""
+    named = sorted({entry.ablation for entry in plan.entries if entry.ablation})
+    unknown_ablations = [name for name in ablations if name != NO_ABLATION and name not in named]
+    if unknown_ablations:
+        raise SavibenchError(f"no entry of the plan has the ablation {unknown_ablations[0]!r}; its ablations: "
+                             f"{', '.join(named) or '(none)'}, or {NO_ABLATION!r} for the entries without one.")
     steps = []
     for entry in plan.entries:
         if agents and entry.agent not in agents:
+            continue
+        if ablations and (entry.ablation or NO_ABLATION) not in ablations:
             continue
         for n, seed in enumerate(entry.seeds):
             if seeds and seed not in seeds:

@@ -139,3 +139,17 @@ def test_an_ablation_that_shares_stage_one_trains_from_the_full_models_run_and_n
                            "shares_stage_one is for an ablation")):
         with pytest.raises(SavibenchError, match=message):
             load_plan(write_plan(tmp_path, body))
+
+
+def test_the_ablation_filter_selects_one_variants_entries_and_refuses_a_name_the_plan_lacks(tmp_path):
+    plan = load_plan(write_plan(tmp_path, '[[entry]]\nagent = "savi"\ntasks = ["unheard"]\n'
+                                          '[[entry]]\nagent = "savi"\nablation = "c-only"\ntasks = ["unheard"]\n'
+                                          '[[entry]]\nagent = "savi"\nablation = "gru"\ntasks = ["unheard"]\n'))
+    trains = [s for s in plan_steps(plan, ablations=("gru",)) if s.kind == "train"]
+    assert [s.argv[s.argv.index("--ablation") + 1] for s in trains] == ["gru"]
+    full = [s for s in plan_steps(plan, ablations=("none",)) if s.kind == "train"]
+    assert len(full) == 1 and "--ablation" not in full[0].argv
+    assert len([s for s in plan_steps(plan, ablations=("none", "c-only")) if s.kind == "train"]) == 2
+    with pytest.raises(SavibenchError, match="no entry of the plan has the ablation 'c-olny'; its ablations: "
+                                             "c-only, gru, or 'none'"):
+        plan_steps(plan, ablations=("c-olny",))

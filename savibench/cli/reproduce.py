@@ -21,15 +21,18 @@ def reproduce_command(
     agent: list[str] = typer.Option([], "--agent", help="Only this agent's entries (repeatable)."),
     task: list[str] = typer.Option([], "--task", help="Only evaluations on this task (repeatable)."),
     seed: list[int] = typer.Option([], "--seed", help="Only this training seed of each entry (repeatable)."),
+    ablation: list[str] = typer.Option([], "--ablation", help="Only the entries of this ablation (repeatable; "
+                                       "'none': those without one, the full models)."),
 ) -> None:
     """Reproduce the leaderboards: every plan entry trained on one budget, evaluated and submitted. Stop it at
     any time; run it again and finished steps are skipped."""
     from savibench.reproduce import is_done, load_plan, plan_steps, progress, run_plan
 
     loaded = load_plan(plan)
-    steps = plan_steps(loaded, tuple(agent), tuple(task), tuple(seed))
+    steps = plan_steps(loaded, tuple(agent), tuple(task), tuple(seed), tuple(ablation))
     if not steps:
-        console.print(f"nothing in {plan} matches --agent {agent or 'any'} --task {task or 'any'}.")
+        console.print(f"nothing in {plan} matches --agent {agent or 'any'} --task {task or 'any'} "
+                      f"--seed {seed or 'any'} --ablation {ablation or 'any'}.")
         return
     done = [is_done(loaded, step) for step in steps]
     console.print(f"{plan}: {len(steps)} steps ({sum(done)} done), {loaded.preset} preset, {loaded.budget:,} env "
