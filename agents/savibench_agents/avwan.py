@@ -168,6 +168,7 @@ class AvwanAgent(LearnedAgent):
     optional_observation_keys: tuple[str, ...] = ("category",)
     option_feature_keys = FEATURE_KEYS
     default_checkpoint = shipped_weights("savibench_agents", "avwan-unheard-cpu.pt")
+    task_checkpoints = {"distractor": shipped_weights("savibench_agents", "avwan-distractor-cpu.pt")}
 
     @classmethod
     def build_policy(cls, preset: str, observation_keys: tuple[str, ...] | None = None) -> WaypointActorCritic:
