@@ -167,15 +167,22 @@ def test_exported_weights_are_float16_small_and_evaluate_like_the_checkpoint(tra
 
 
 def test_shipped_weights_load_by_default_and_say_how_they_were_trained():
+    from savibench_agents.avwan import AvwanAgent
     from savibench_agents.chen import ChenAgent
     from savibench_agents.objectgoal import ObjectGoalAgent
 
-    for agent_class in (ChenAgent, ObjectGoalAgent):
+    from savibench.agents import shipped_checkpoint
+
+    for agent_class in (ChenAgent, ObjectGoalAgent, AvwanAgent):
         path = agent_class.default_checkpoint
         assert path is not None and path.endswith("-unheard-cpu.pt") and os.path.getsize(path) < 10_000_000
         agent = agent_class()
         assert agent.budget["training_task"] == "unheard" and agent.budget["training_preset"] == "cpu"
         assert agent.budget["training_steps"] > 100_000 and agent.observation_keys == agent_class.observation_keys
+    for agent_class in (ChenAgent, AvwanAgent):  # their own weights for the distractor task
+        path = shipped_checkpoint(agent_class, "distractor")
+        assert path.endswith("-distractor-cpu.pt") and os.path.getsize(path) < 10_000_000
+        assert agent_class(checkpoint=path).budget["training_task"] == "distractor"
 
 
 def test_a_fresh_policy_rarely_stops_and_reads_audio_as_log_levels():
