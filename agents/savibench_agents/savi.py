@@ -66,7 +66,7 @@ class SaviAgent(LearnedAgent):
     optional_observation_keys: tuple[str, ...] = ("category",)
     privileged_keys: tuple[str, ...] = ()
     label_keys: tuple[str, ...] = (LOCATION_LABEL,)
-    default_checkpoint = None
+    default_checkpoint = shipped_weights("savibench_agents", "savi-unheard-cpu.pt")
     stage_two_freeze = SMTAgent.stage_two_freeze
     stage_two_reinit = SMTAgent.stage_two_reinit
     shared_stage_one_reinit = {"off-policy": ("descriptor",)}  # built from offline weights, not stage 1's
