@@ -55,7 +55,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from savibench.errors import SavibenchError
+from savibench.errors import SavibenchError, unknown
 from savibench.leaderboard import DEFAULT_ROOT, board_path
 
 PLAN_PATH = Path("leaderboards/plan.toml")
@@ -287,11 +287,10 @@ def plan_steps(plan: Plan, agents: tuple[str, ...] = (), tasks: tuple[str, ...] 
     """Every command of ``plan`` in order (only those of ``agents``, ``tasks``, ``seeds`` and ``ablations`` when
     given; the ablation :data:`NO_ABLATION` selects the entries without one). An ablation no entry of the plan
     names is refused in one line that lists those it names."""
-    named = sorted({entry.ablation for entry in plan.entries if entry.ablation})
-    unknown_ablations = [name for name in ablations if name != NO_ABLATION and name not in named]
-    if unknown_ablations:
-        raise SavibenchError(f"no entry of the plan has the ablation {unknown_ablations[0]!r}; its ablations: "
-                             f"{', '.join(named) or '(none)'}, or {NO_ABLATION!r} for the entries without one.")
+    named = [*sorted({entry.ablation for entry in plan.entries if entry.ablation}), NO_ABLATION]
+    for name in ablations:
+        if name not in named:
+            raise unknown("ablation of the plan", name, named)
     steps = []
     for entry in plan.entries:
         if agents and entry.agent not in agents:

@@ -150,6 +150,6 @@ def test_the_ablation_filter_selects_one_variants_entries_and_refuses_a_name_the
     full = [s for s in plan_steps(plan, ablations=("none",)) if s.kind == "train"]
     assert len(full) == 1 and "--ablation" not in full[0].argv
     assert len([s for s in plan_steps(plan, ablations=("none", "c-only")) if s.kind == "train"]) == 2
-    with pytest.raises(SavibenchError, match="no entry of the plan has the ablation 'c-olny'; its ablations: "
-                                             "c-only, gru, or 'none'"):
+    with pytest.raises(SavibenchError, match="unknown ablation of the plan 'c-olny'. Did you mean 'c-only'[?] "
+                                             "Allowed: c-only, gru, none."):
         plan_steps(plan, ablations=("c-olny",))
