@@ -171,7 +171,7 @@ def test_shipped_weights_load_by_default_and_say_how_they_were_trained():
     from savibench_agents.chen import ChenAgent
     from savibench_agents.objectgoal import ObjectGoalAgent
 
-    from savibench.agents import shipped_checkpoint
+    from savibench.agents import make_agent
 
     for agent_class in (ChenAgent, ObjectGoalAgent, AvwanAgent):
         path = agent_class.default_checkpoint
@@ -179,10 +179,11 @@ def test_shipped_weights_load_by_default_and_say_how_they_were_trained():
         agent = agent_class()
         assert agent.budget["training_task"] == "unheard" and agent.budget["training_preset"] == "cpu"
         assert agent.budget["training_steps"] > 100_000 and agent.observation_keys == agent_class.observation_keys
-    for agent_class in (ChenAgent, AvwanAgent):  # their own weights for the distractor task
-        path = shipped_checkpoint(agent_class, "distractor")
+    for agent_class in (ChenAgent, AvwanAgent):  # their own weights for the distractor task, as eval picks them
+        agent = make_agent(agent_class, task="distractor")
+        path = agent.default_checkpoint
         assert path.endswith("-distractor-cpu.pt") and os.path.getsize(path) < 10_000_000
-        assert agent_class(checkpoint=path).budget["training_task"] == "distractor"
+        assert agent.budget["training_task"] == "distractor"
 
 
 def test_a_fresh_policy_rarely_stops_and_reads_audio_as_log_levels():
