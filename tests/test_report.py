@@ -168,10 +168,10 @@ def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp
     root = _board(tmp_path, small_results)
     tag = simulator_tag()
 
-    def run(name: str, config: dict, records: list[dict]) -> None:
+    def run(name: str, config: dict, records: list[dict], stages: tuple[dict, ...] = ()) -> None:
         folder = root / "runs" / name
         folder.mkdir(parents=True)
-        (folder / "run.json").write_text(json.dumps({"stages": [], "config": config}))
+        (folder / "run.json").write_text(json.dumps({"stages": list(stages), "config": config}))
         (folder / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
 
     train = [{"kind": "train", "update": 1, "steps": 100, "wall_seconds": 1800.0, "update_episodes": 2,
@@ -179,6 +179,9 @@ def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp
              {"kind": "val", "update": 1, "steps": 100, "val_success": 0.125, "val_episodes": 8}]
     run(f"chen-unheard-cpu-{tag}-s0", {"agent": "chen", "task": "unheard", "steps": 400}, train)
     run(f"savi-unheard-cpu-{tag}-s0/stage-1", {"agent": "savi", "task": "unheard", "steps": 200}, train)
+    ablation = {"agent": "savi", "task": "unheard", "steps": 200, "ablation": "oracle-descriptor"}
+    # stage 2 only, from the full model's stage 1: its 100 steps count on from that stage's 200
+    run(f"savi-oracle-descriptor-unheard-cpu-{tag}-s0", ablation, train, stages=({"steps": 200},))
     run("chen-unheard-cpu-g1a0-s0", {"agent": "chen", "task": "unheard", "steps": 400}, train)  # older homes
     run(f"gan-unheard-cpu-{tag}-s0", {"agent": "gan", "epochs": 3}, [{"kind": "train", "epoch": 1}])  # offline
     write_report(root)
@@ -187,4 +190,6 @@ def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp
     assert (f"| `runs/chen-unheard-cpu-{tag}-s0` | chen | unheard | 100 of 400 | 12.5% of 8 at 100 steps | 0.5 h |"
             in markdown)
     assert f"| `runs/savi-unheard-cpu-{tag}-s0` | savi | unheard | 100 of 200 (stage 1 of 2) |" in markdown
+    assert (f"| `runs/savi-oracle-descriptor-unheard-cpu-{tag}-s0` | savi (oracle-descriptor) | unheard | "
+            "300 of 400 (stage 2 of 2; stage 1 shared) |") in markdown
     assert "g1a0" not in markdown and f"gan-unheard-cpu-{tag}" not in markdown.split("## Training curves")[1]

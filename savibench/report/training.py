@@ -38,11 +38,22 @@ def training_runs(sources: Sources) -> list[Path]:
     return sorted(run for run in runs.iterdir() if run.is_dir() and tag in run.name and _stage_configs(run))
 
 
+def _shared_stages(run: Path, stages: list[tuple[Path, dict]]) -> list[dict]:
+    """The earlier stages the run's ``run.json`` records that were trained in another run's folder (an ablation's
+    stage 1, shared with the full model's run): their records, as the run's header keeps them."""
+    from savibench.train.run_dir import RunDirectory
+
+    recorded = (RunDirectory(stages[-1][0]).header() or {}).get("stages") or []
+    return recorded[:max(0, len(recorded) - (len(stages) - 1))]
+
+
 def _row(run: Path, train: list[dict], val: list[dict]) -> list[str]:
     stages = _stage_configs(run)
     config = stages[-1][1]
-    budget = sum(int(stage_config["steps"]) for _, stage_config in stages)
-    of_two = "" if len(stages) == 1 and stages[0][0] == run else f" (stage {len(stages)} of 2)"
+    shared = _shared_stages(run, stages)
+    budget = sum(int(stage["steps"]) for stage in shared) + sum(int(c["steps"]) for _, c in stages)
+    count = len(shared) + len(stages)
+    of_two = "" if count == 1 and stages[0][0] == run else f" (stage {count} of 2{'; stage 1 shared' * bool(shared)})"
     last = val[-1] if val else None
     validation = (f"{last['val_success']:.1%} of {last['val_episodes']} at {last['steps']:,} steps" if last
                   else "not yet")
