@@ -68,3 +68,30 @@ def test_the_distractor_variant_reads_the_target_category():
 def test_an_unknown_training_preset_is_a_one_line_error():
     with pytest.raises(SavibenchError, match="unknown training preset 'gpu'"):
         CategoryPredictor("gpu")
+
+
+def test_constant_category_planes_give_the_network_on_the_stacked_channels_with_its_gradient():
+    """The distractor predictor's 21 category planes are folded into the stem (SpectrogramResNet._stem); it must
+    be the same network as stacking them onto the spectrogram, output and weight gradients alike (in float64,
+    where the two orders of summation agree to rounding; float32 gradients of either differ from float64 by ~1e-3)."""
+    torch.manual_seed(0)
+    predictor = LocationPredictor("cpu", category_input=True).double()
+    levels = torch.randn(ROWS_PER_PASS + 3, 65, 26, 2, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+    onehot = torch.eye(21, dtype=torch.float64)[torch.arange(ROWS_PER_PASS + 3) % 21]
+
+    def stacked() -> torch.Tensor:
+        planes = onehot[:, None, None, :].expand(*levels.shape[:3], 21)
+        image = torch.cat([levels, planes], dim=-1).permute(0, 3, 1, 2).contiguous()
+        return predictor.net.head(predictor.net.features(image))
+
+    def gradients(forward) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        predictor.zero_grad()
+        out = forward()
+        out.square().sum().backward()
+        return out.detach(), {name: p.grad.clone() for name, p in predictor.named_parameters()}
+
+    expected, expected_grads = gradients(stacked)
+    got, got_grads = gradients(lambda: predictor.from_levels(levels, onehot))
+    torch.testing.assert_close(got, expected, rtol=1e-9, atol=1e-9)
+    for name, gradient in expected_grads.items():  # the category planes' stem kernels learn through the maps
+        torch.testing.assert_close(got_grads[name], gradient, rtol=1e-7, atol=1e-9 * gradient.abs().max().item())

@@ -91,14 +91,36 @@ class SpectrogramResNet(nn.Module):
             if isinstance(module, nn.Conv2d):
                 nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Channels-last input (B, H, W, C) -> (B, outputs)."""
+    def forward(self, x: torch.Tensor, planes: torch.Tensor | None = None) -> torch.Tensor:
+        """Channels-last input (B, H, W, C) -> (B, outputs). ``planes`` (B, K) are K more input channels, each
+        constant over the image (the distractor task's one-hot category): the result is the network's on the
+        C + K channels, computed without building them (:meth:`_stem`)."""
+        if len(x) > ROWS_PER_PASS:
+            rows = x.split(ROWS_PER_PASS)
+            plane_rows = planes.split(ROWS_PER_PASS) if planes is not None else (None,) * len(rows)
+            return torch.cat([self(part, part_planes) for part, part_planes in zip(rows, plane_rows, strict=True)])
         # A fresh NCHW copy with standard strides: the permuted (channels-last strided) view, and even a
         # `.contiguous()` one of a 1-channel image (whose strides torch leaves odd, as size-1 dims do not count),
         # made torch 2.13's CPU convolution backward corrupt memory (a segfault or "double free").
-        if len(x) <= ROWS_PER_PASS:
-            return self.head(self.features(x.permute(0, 3, 1, 2).clone(memory_format=torch.contiguous_format)))
-        return torch.cat([self(rows) for rows in x.split(ROWS_PER_PASS)])
+        image = x.permute(0, 3, 1, 2).clone(memory_format=torch.contiguous_format)
+        if planes is None:
+            return self.head(self.features(image))
+        return self.head(self.features[1:](self._stem(image, planes)))
+
+    def _stem(self, image: torch.Tensor, planes: torch.Tensor) -> torch.Tensor:
+        """The stem convolution of ``image`` (B, C, H, W) stacked with constant planes of values ``planes``
+        (B, K). A convolution is linear in its input, so plane k adds ``planes[:, k]`` times the (zero-padded)
+        convolution of an all-ones image with its kernel: K maps computed once per batch instead of K channels
+        convolved per row. With the 21 category planes on a 2-channel spectrogram this is 12x fewer stem
+        multiply-adds per row; the result equals the stacked input's up to float rounding."""
+        stem = self.features[0]
+        channels, count = image.shape[1], planes.shape[1]
+        out = nn.functional.conv2d(image, stem.weight[:, :channels], stem.bias, stem.stride, stem.padding)
+        kernels = stem.weight[:, channels:].transpose(0, 1).reshape(count * stem.out_channels, 1,
+                                                                   *stem.kernel_size)
+        ones = image.new_ones(1, 1, *image.shape[2:])
+        maps = nn.functional.conv2d(ones, kernels, None, stem.stride, stem.padding).view(count, *out.shape[1:])
+        return out + torch.einsum("bk,kchw->bchw", planes.to(out.dtype), maps)
 
 
 class LocationPredictor(nn.Module):
@@ -117,10 +139,7 @@ class LocationPredictor(nn.Module):
 
     def from_levels(self, levels: torch.Tensor, category: torch.Tensor | None = None) -> torch.Tensor:
         """As :meth:`forward`, from the spectrogram's :func:`~savibench.train.encoders.audio_levels`."""
-        if self.category_input:
-            planes = category.float()[:, None, None, :].expand(*levels.shape[:3], category.shape[-1])
-            levels = torch.cat([levels, planes], dim=-1)
-        return self.net(levels)
+        return self.net(levels, category.float() if self.category_input else None)
 
 
 class CategoryPredictor(nn.Module):
