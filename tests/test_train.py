@@ -486,3 +486,16 @@ def test_a_two_stage_runs_curve_continues_stage_one_over_the_whole_budget(tmp_pa
     assert [r["steps"] for r in read_run_metrics(single)[0]] == [7] and read_run_metrics(single)[2] == []
     with pytest.raises(SavibenchError, match="no metrics.jsonl"):
         read_run_metrics(tmp_path / "nothing")
+
+
+def test_episode_length_of_a_run_whose_stage_one_is_another_runs_counts_from_that_stage_s_end():
+    from savibench.train.curves import episode_curve
+
+    # an ablation's stage 2 (its stage 1 shared, 1,000 steps): two updates of 100 steps, 4 and 5 episodes ended
+    train = [{"kind": "train", "update": u, "steps": 1000 + 100 * u, "update_episodes": e, "success": 0.5}
+             for u, e in ((1, 4), (2, 5))]
+    steps, length = episode_curve(train, "length", boundaries=[1000])
+    assert steps.tolist() == [1100, 1200] and length.tolist() == [25.0, 20.0]  # not 1,100 steps for 4 episodes
+    assert episode_curve(train, "success", [1000])[1].tolist() == [0.5, 0.5]
+    own = [{**record, "steps": record["steps"] - 1000} for record in train]  # a run of its own: from 0
+    assert episode_curve(own, "length")[1].tolist() == [25.0, 20.0]

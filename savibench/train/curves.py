@@ -129,37 +129,52 @@ def plot_training(run_dir: str | Path, out: str | Path | None = None) -> Path:
     return save_figure(fig, out)
 
 
+def episode_curve(train: list[dict], key: str, boundaries: list[int] = ()) -> tuple[np.ndarray, np.ndarray]:
+    """(env steps, value) of a run's train records (:func:`read_run_metrics`): the mean of ``key`` over the
+    training episodes that ended in a trailing window of a twentieth of the updates, or for ``key="length"``
+    the env steps per episode over it (the window's steps over its episodes). NaN before the first whole
+    window and where a window ended no episode. The first record's steps count from the end of a stage 1 whose
+    records are another run's (a ``boundaries`` entry below it), else from 0."""
+    window = max(1, len(train) // 20)
+    steps = np.array([r["steps"] for r in train], dtype=float)
+    ended = np.array([r.get("update_episodes") or 0 for r in train], dtype=float)
+    if key == "length":
+        start = max((b for b in (0, *boundaries) if train and b < train[0]["steps"]), default=0)
+        total = np.diff([float(start), *steps])
+    else:
+        total = np.nan_to_num(_series(train, key)[1]) * ended
+    with np.errstate(invalid="ignore", divide="ignore"):
+        curve = np.where(smoothed(ended, window) > 0, smoothed(total, window) / smoothed(ended, window), np.nan)
+    curve[: window - 1] = np.nan  # only whole windows: the first few episodes alone say little
+    return steps, curve
+
+
 def plot_runs(run_dirs: list[str | Path], out: str | Path, labels: list[str] | None = None,
               title: str | None = None) -> Path:
     """Overlay several runs' smoothed success, SPL, episode reward and episode length on training episodes, and
     their validation success (PNG at ``out``); two-stage runs over both stages (:func:`read_run_metrics`)."""
     runs = [read_run_metrics(run_dir) for run_dir in run_dirs]
     labels = labels or [Path(run_dir).resolve().name for run_dir in run_dirs]
-    fig, axes = plt.subplots(1, 5, figsize=(21, 4.4), dpi=120)
+    fig, grid = plt.subplots(2, 3, figsize=(15, 8.6), dpi=120)
+    axes, legend_cell = list(grid.flat[:5]), grid.flat[5]
     panels = (("success", "Success (%)", 100), ("spl", "SPL (%)", 100), ("reward", "episode reward", 1),
               ("length", "env steps per episode", 1))
-    for (train, val, _), label in zip(runs, labels, strict=True):
-        window = max(1, len(train) // 20)
+    for (train, val, boundaries), label in zip(runs, labels, strict=True):
         if val:
             val_steps, val_success = _series(val, "val_success")
             axes[4].plot(val_steps, val_success * 100, "o-", markersize=2.5, linewidth=1, label=label)
         else:
             axes[4].plot([], [], label=label)  # keeps the colours of the other panels
         for ax, (key, title_, scale) in zip(axes[:len(panels)], panels, strict=True):
-            steps = np.array([r["steps"] for r in train], dtype=float)
-            ended = np.array([r.get("update_episodes") or 0 for r in train], dtype=float)
-            # Over each window: steps / episodes, or the mean over its episodes (not over its updates).
-            total = np.diff([0.0, *steps]) if key == "length" else np.nan_to_num(_series(train, key)[1]) * ended
-            with np.errstate(invalid="ignore", divide="ignore"):
-                curve = np.where(smoothed(ended, window) > 0, smoothed(total, window) / smoothed(ended, window), np.nan)
-            curve[: window - 1] = np.nan  # only whole windows: the first few episodes alone say little
+            steps, curve = episode_curve(train, key, boundaries)
             ax.plot(steps, curve * scale, label=label)
             ax.set_title(f"{title_}, training episodes")
     axes[4].set_title("Success (%), validation episodes")
     for ax in axes:
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    legend_cell.axis("off")
+    legend_cell.legend(*axes[0].get_legend_handles_labels(), loc="center", fontsize=9, frameon=False)
     if title:
         fig.suptitle(title)
     return save_figure(fig, out)
