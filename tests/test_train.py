@@ -385,6 +385,19 @@ def test_training_benchmark_reports_its_figures():
     assert 0.0 < shares["env_busy"] < 1.0
 
 
+def test_the_training_benchmark_times_a_stage_with_another_memory_size_and_refuses_one_it_cannot():
+    from savibench.bench.train_bench import stage_settings
+
+    frozen = ("encoder.rgb", "encoder.depth", "encoder.audio", "encoder.action")
+    assert stage_settings("smt", None) == (2, {"memory_size": 150, "freeze": frozen})
+    assert stage_settings("smt", 2, memory_size=1) == (2, {"memory_size": 1, "freeze": frozen})
+    assert stage_settings("savi", 1) == (1, {"memory_size": 1, "freeze": ()})
+    with pytest.raises(SavibenchError, match="--memory-size 0 holds no step"):
+        stage_settings("smt", 2, memory_size=0)
+    with pytest.raises(SavibenchError, match="agent 'chen' trains in one stage without a scene memory"):
+        stage_settings("chen", None, memory_size=1)
+
+
 def test_the_policys_preparation_of_its_inputs_is_not_counted_as_waiting_for_the_env(monkeypatch):
     """A stage-2 memory policy encodes each observation in ``prepare``: the learner's own work, which the
     rollout's "waiting for env" share once swallowed (SMT's 51 % wait against a worker busy 9 %)."""

@@ -51,29 +51,33 @@ def matmul_peak_gflops(threads: int, repeats: int = 8) -> float:
     return 2 * MATMUL_SIZE**3 / best / 1e9
 
 
-def stage_settings(agent: str, stage: int | None) -> tuple[int | None, dict]:
+def stage_settings(agent: str, stage: int | None, memory_size: int | None = None) -> tuple[int | None, dict]:
     """The stage a two-stage agent (one declaring ``stage_two_freeze``) is timed in (default 2) and its training
     settings: stage 1 remembers 1 step and trains everything, stage 2 remembers 150 with the declared parts
-    frozen. (None, {}) for other agents; a stage for them is refused in one line."""
+    frozen; ``memory_size`` replaces the stage's (stage 2 with memory 1 times the frozen encoders without the
+    memory). (None, {}) for other agents; a stage or memory size for them is refused in one line."""
     agent_class = get_plugin(agent).load()
     if not hasattr(agent_class, "stage_two_freeze"):
-        if stage is not None:
-            raise SavibenchError(f"agent {agent!r} trains in one stage; leave --stage out.")
+        if stage is not None or memory_size is not None:
+            raise SavibenchError(f"agent {agent!r} trains in one stage without a scene memory; leave --stage and "
+                                 "--memory-size out.")
         return None, {}
     stage = 2 if stage is None else stage
     if stage not in STAGE_MEMORY:
         raise SavibenchError(f"--stage {stage} is not a stage; give 1 or 2.")
+    if memory_size is not None and memory_size < 1:
+        raise SavibenchError(f"--memory-size {memory_size} holds no step; give 1 or more.")
     freeze = tuple(agent_class.stage_two_freeze) if stage == 2 else ()
-    return stage, {"memory_size": STAGE_MEMORY[stage], "freeze": freeze}
+    return stage, {"memory_size": memory_size or STAGE_MEMORY[stage], "freeze": freeze}
 
 
 def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int | None = None, episodes: int = 4,
                     updates: int = 3, warmup: int = 2, threads: int = 2, task: str = "unheard",
-                    stage: int | None = None, gap_episodes: int = 2) -> dict:
-    """Time ``updates`` training updates after ``warmup`` ones (in ``stage`` of a two-stage agent); see the module
-    docstring for the figures."""
+                    stage: int | None = None, gap_episodes: int = 2, memory_size: int | None = None) -> dict:
+    """Time ``updates`` training updates after ``warmup`` ones (in ``stage`` of a two-stage agent, with its
+    memory or ``memory_size``); see the module docstring for the figures."""
     torch.set_num_threads(threads)
-    stage, settings = stage_settings(agent, stage)
+    stage, settings = stage_settings(agent, stage, memory_size)
     with tempfile.TemporaryDirectory(prefix="savibench-train-bench-") as run_dir:
         config = TrainConfig(agent=agent, task=task, preset=preset, num_envs=num_envs, episodes=episodes,
                              val_every=0, steps=10**12, **settings)
@@ -105,7 +109,8 @@ def run_train_bench(agent: str = "chen", preset: str = "cpu", num_envs: int | No
               for name in ("env", "act", "update", "env_busy")}
     peak = matmul_peak_gflops(threads)
     achieved = flops_per_step * steps_per_second / 1e9
-    return {"agent": agent, "stage": stage, "preset": preset, "num_envs": trainer.config.num_envs, "episodes": episodes,
+    return {"agent": agent, "stage": stage, "memory_size": settings.get("memory_size"), "preset": preset,
+            "num_envs": trainer.config.num_envs, "episodes": episodes,
             "threads": threads,
             "rollout_steps": trainer.config.ppo.rollout_steps, "steps_per_second": steps_per_second,
             "decisions_per_second": None if decisions is None else decisions / elapsed, "temporal_gap": gap,

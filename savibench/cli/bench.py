@@ -107,14 +107,17 @@ def train(agent: str = typer.Option("chen", "--agent", help="Learning agent plug
           updates: int = typer.Option(3, "--updates", help="Timed PPO updates (after 2 warm-up updates)."),
           threads: int = typer.Option(2, "--threads", help="Torch threads (cores)."),
           stage: int | None = typer.Option(None, "--stage", help="A two-stage agent's stage (savi, smt: 1 memory 1, "
-                                           "encoders train; 2 memory 150, encoders frozen; default 2).")) -> None:
+                                           "encoders train; 2 memory 150, encoders frozen; default 2)."),
+          memory_size: int | None = typer.Option(None, "--memory-size", help="Steps a two-stage agent remembers, "
+                                                 "instead of its stage's (stage 2 with 1: the memory's cost left "
+                                                 "out).")) -> None:
     """End-to-end training steps/s (env + rollout + update), time shares, peak memory, FLOPs per step vs peak."""
     from savibench.bench.train_bench import run_train_bench
 
     with console.status(f"timing {agent} training updates, {preset} preset (builds train scenes on first use)"):
         r = run_train_bench(agent=agent, preset=preset, num_envs=envs, episodes=episodes, updates=updates,
-                            threads=threads, stage=stage)
-    staged = f" stage {r['stage']}," if r.get("stage") else ""
+                            threads=threads, stage=stage, memory_size=memory_size)
+    staged = f" stage {r['stage']} (memory {r['memory_size']})," if r.get("stage") else ""
     unit = "steps" if r["decisions_per_second"] is None else "decisions"
     table = Table("figure", "value", title=f"{agent} training,{staged} {preset} preset, {r['num_envs']} envs x "
                   f"{r['rollout_steps']} {unit} per update, {episodes} train episodes, {threads} threads")
