@@ -4,7 +4,8 @@ goal's offset or category out.
 * :class:`LocationPredictor` f_D^L: spectrogram -> (forward, rightward) goal offset in metres in the
   agent's frame (the env's privileged ``goal_vector[:2]``); trained with MSE in metres. For the
   distractor task it can also read the target's one-hot category as 21 constant planes stacked on the
-  2 spectrogram channels, as SoundSpaces' SAVi does.
+  2 spectrogram channels, as SoundSpaces' SAVi does (computed without building the planes: see
+  :meth:`SpectrogramResNet._stem`).
 * :class:`CategoryPredictor` f_D^C: spectrogram -> 21 logits over
   :data:`~savibench.sim.semantics.CATEGORIES`; trained with cross-entropy.
 
