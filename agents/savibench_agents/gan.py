@@ -18,7 +18,9 @@ Weights: ``--checkpoint`` takes a supervised checkpoint (``RUN_DIR/best.pt`` of 
 is given the shipped float16 weights are used: ``weights/gan-location-cpu.pt`` (the best epoch of
 ``leaderboards/runs/gan-unheard-cpu-g4a2-s0``, homes g4, acoustics a2), and on the distractor task
 ``weights/gan-location-category-cpu.pt`` (the category-reading predictor of
-``leaderboards/runs/gan-distractor-cpu-g4a2-s0``, trained on pairs that also hear a distractor).
+``leaderboards/runs/gan-distractor-cpu-g4a2-s0``, trained on pairs that also hear a distractor). The leaderboard
+entries were made with the runs' float32 ``best.pt``; the float16 distractor weights give the entry's Success and
+SPL (1.4 %, 0.79 %), with other actions in 5 of its 1000 episodes.
 
     savibench data audio --split train --pairs 20000 && savibench data audio --split val --pairs 2000
     savibench data train --module location --out runs/gan-location
