@@ -252,9 +252,24 @@ def progress(step: Step) -> str | None:
     if all("steps" in config for config in configs):
         done = sum(folder.trained_steps() for folder in folders)
         stage = f" (stage {len(folders)} of 2)" if (step.output / STAGE_ONE_DIR).is_dir() else ""
-        return f"{done:,} env steps done{stage}" if done else None
+        return f"{done:,} env steps done{stage}{_stage_time_left(folders[-1], configs[-1])}" if done else None
     epochs = [record.get("epoch", 0) for record in folders[-1].records()]
     return f"epoch {epochs[-1]} of {configs[-1].get('epochs', '?')} done" if epochs and epochs[-1] else None
+
+
+RATE_UPDATES = 20  # the updates a stage's recent rate is taken over
+
+
+def _stage_time_left(folder, config: dict) -> str:
+    """', ~2.3 h left in this stage at 118 env steps/s', from the stage's last updates (their steps and the
+    training wall clock the trainer records, which counts on over resumes); '' when there is no rate to go by."""
+    records = [record for record in folder.records() if record.get("kind") == "train" and "wall_seconds" in record]
+    recent = records[-RATE_UPDATES - 1:]
+    if len(recent) < 2 or recent[-1]["wall_seconds"] <= recent[0]["wall_seconds"]:
+        return ""
+    rate = (recent[-1]["steps"] - recent[0]["steps"]) / (recent[-1]["wall_seconds"] - recent[0]["wall_seconds"])
+    left = max(0, int(config["steps"]) - recent[-1]["steps"])
+    return f", ~{left / rate / 3600:.1f} h left in this stage at {rate:,.0f} env steps/s" if rate > 0 else ""
 
 
 def _train_step(plan: Plan, entry: PlanEntry, seed: int, run: Path) -> Step | None:

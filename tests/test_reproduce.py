@@ -113,6 +113,20 @@ def test_a_two_stage_run_resumes_from_stage_one_and_a_train_step_is_done_once_it
     assert run_plan(plan, [train], say=lambda line: None, run=lambda argv: pytest.fail("ran a finished run")) == 0
 
 
+def test_a_started_train_step_says_how_long_its_stage_has_left_at_its_recent_rate(tmp_path):
+    plan = load_plan(write_plan(tmp_path, '[[entry]]\nagent = "chen"\ntasks = ["unheard"]\n'))
+    train = plan_steps(plan)[0]
+    updates = [{"kind": "train", "steps": 1000 * u, "wall_seconds": 10.0 * u} for u in range(1, 31)]  # 100 steps/s
+    updates[0]["wall_seconds"] = 500.0  # a slow first update (cold caches) falls outside the recent updates
+    for u, record in enumerate(updates[1:], start=2):
+        record["wall_seconds"] = 500.0 + 10.0 * (u - 1)
+    _write_run(train.output, {"steps": 390_000}, [*updates, {"kind": "val", "steps": 30_000}])
+    # 360,000 steps to go at 100 steps/s
+    assert progress(plan_steps(plan)[0]) == "30,000 env steps done, ~1.0 h left in this stage at 100 env steps/s"
+    _write_run(train.output, {"steps": 390_000}, updates[:1])  # one update: no rate yet
+    assert progress(plan_steps(plan)[0]) == "1,000 env steps done"
+
+
 def test_an_offline_training_step_is_done_once_its_epochs_are(tmp_path):
     body = ('[[entry]]\nagent = "gan"\ntasks = ["unheard"]\ncheckpoint = "{run}/best.pt"\n'
             'train = ["savibench", "data", "train", "--epochs", "2", "--out", "{run}"]\n')
