@@ -17,6 +17,7 @@ from savibench_agents.smt import SMTAgent
 from test_smt import random_inputs
 from test_train import small_config
 
+from savibench.agents import check_label_keys
 from savibench.errors import SavibenchError
 from savibench.goal_estimate import GoalEstimate
 from savibench.leaderboard import entry_label
@@ -256,6 +257,8 @@ def test_each_ablation_changes_what_it_names_and_nothing_else():
     assert not oracle.descriptor.predicts_category and oracle.rollout_objectives() == []
     assert SaviAgent.with_ablation("oracle-descriptor").privileged_keys == ("goal_vector", "category")
     assert SaviAgent.with_ablation("oracle-descriptor").label_keys == ()
+    acting = SaviAgent(policy=oracle)  # the agent eval makes from its checkpoint: reads the facts, trains on none
+    assert acting.privileged_keys == ("goal_vector", "category") and check_label_keys(acting) == ()
     assert all(torch.equal(oracle.state_dict()[key], value) for key, value in weights.items())
     off_policy = savi("off-policy")
     gan = load_supervised_checkpoint(GanAgent.default_checkpoint)["module"]

@@ -99,5 +99,7 @@ class SaviAgent(LearnedAgent):
                  training_steps: int | None = None):
         super().__init__(checkpoint=checkpoint, policy=policy, training_steps=training_steps)
         ablation = self.policy.descriptor.ablation
-        self.privileged_keys = type(self).with_ablation(ablation).privileged_keys
+        variant = type(self).with_ablation(ablation)
+        self.privileged_keys, self.label_keys = variant.privileged_keys, variant.label_keys
+        self.optional_observation_keys = variant.optional_observation_keys
         self.variant = ablation
