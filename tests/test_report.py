@@ -193,3 +193,15 @@ def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp
     assert (f"| `runs/savi-oracle-descriptor-unheard-cpu-{tag}-s0` | savi (oracle-descriptor) | unheard | "
             "300 of 400 (stage 2 of 2; stage 1 shared) |") in markdown
     assert "g1a0" not in markdown and f"gan-unheard-cpu-{tag}" not in markdown.split("## Training curves")[1]
+
+
+def test_an_ablations_entry_fills_its_table_3_row_and_its_claim(tmp_path, small_results):
+    root = _board(tmp_path, small_results, agent="savi")
+    board = json.loads((root / "unheard.json").read_text())
+    board["entries"].append({**board["entries"][0], "variant": "oracle-descriptor"})  # as submit records an ablation
+    (root / "unheard.json").write_text(json.dumps(board))
+    rows = build_report(root, replay=False).markdown.splitlines()
+    row = next(line for line in rows if line.startswith("| true category and location (oracle-descriptor) |"))
+    assert "not yet" not in row and "savi/oracle-descriptor" in row
+    claim = next(line for line in rows if line.startswith("| SAVi given the true descriptor (oracle-descriptor)"))
+    assert "no entry" not in claim

@@ -95,8 +95,9 @@ class Sources:
         """Entries of ``task`` labelled ``label`` (agent, '+perfect-stopping' if used) evaluating ``ablation``
         (None: the agent itself); an ablation may also be an agent named ``label-ablation``."""
         named = f"{label}-{ablation}" if ablation else None
-        return [e for e in self.entries(task)
-                if (entry_label(e) == label and entry_ablation(e) == ablation) or entry_label(e) == named]
+        return [e for e in self.entries(task)  # the label without its '/variant', which entry_ablation reads
+                if (entry_label({**e, "variant": None}) == label and entry_ablation(e) == ablation)
+                or entry_label(e) == named]
 
     def results_path(self, entry: dict) -> Path:
         """Where the entry's results file lives."""
