@@ -14,6 +14,7 @@ stage 1's records (``RUN/stage-1``) first, then the run's own, its steps counted
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
@@ -129,7 +130,7 @@ def plot_training(run_dir: str | Path, out: str | Path | None = None) -> Path:
     return save_figure(fig, out)
 
 
-def episode_curve(train: list[dict], key: str, boundaries: list[int] = ()) -> tuple[np.ndarray, np.ndarray]:
+def episode_curve(train: list[dict], key: str, boundaries: Sequence[int] = ()) -> tuple[np.ndarray, np.ndarray]:
     """(env steps, value) of a run's train records (:func:`read_run_metrics`): the mean of ``key`` over the
     training episodes that ended in a trailing window of a twentieth of the updates, or for ``key="length"``
     the env steps per episode over it (the window's steps over its episodes). NaN before the first whole
