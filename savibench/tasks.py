@@ -3,7 +3,8 @@
 A task names the scene split, the sound split (heard = the train third of each clip, unheard = the
 test third), the distractor set, the episode count, the step limit, the preset and the observation
 keys an agent receives. ``load_task`` accepts a task name or a path to a TOML file, so users can
-write their own. Task files are looked up in ``$SAVIBENCH_TASKS`` or the repository's ``tasks/``.
+write their own. Task files are looked up in ``$SAVIBENCH_TASKS``, else in the copy of ``tasks/`` that an installed
+wheel carries (``savibench/_tasks``), else in the repository's ``tasks/`` (a checkout or an editable install).
 """
 
 from __future__ import annotations
@@ -61,10 +62,20 @@ _SCHEMA: dict[str, tuple[type, tuple | None]] = {
 _OPTIONAL = {"per_distractor_type", "attacker"}
 
 
+PACKAGED_TASKS = Path(__file__).resolve().parent / "_tasks"
+"""Where a wheel installs the task files (``pyproject.toml`` maps package ``savibench._tasks`` to ``tasks/``)."""
+REPOSITORY_TASKS = Path(__file__).resolve().parents[1] / "tasks"
+"""The repository's ``tasks/``, used by a checkout and an editable install."""
+
+
 def tasks_dir() -> Path:
-    """The folder holding the task files."""
+    """The folder holding the task files: ``$SAVIBENCH_TASKS``, else :data:`PACKAGED_TASKS` if it exists, else
+    :data:`REPOSITORY_TASKS`."""
     env = os.environ.get("SAVIBENCH_TASKS")
-    folder = Path(env) if env else Path(__file__).resolve().parents[1] / "tasks"
+    if env:
+        folder = Path(env)
+    else:
+        folder = PACKAGED_TASKS if PACKAGED_TASKS.is_dir() else REPOSITORY_TASKS
     if not folder.is_dir():
         raise SavibenchError(f"task folder {folder} does not exist; set SAVIBENCH_TASKS to the folder with the "
                              "task TOML files (the repository's tasks/).")
@@ -98,7 +109,7 @@ def _check(path: Path, data: dict) -> dict:
 
 
 def load_task(name: str) -> Task:
-    """The task called ``name`` (a file in ``tasks/``) or read from the TOML file at path ``name``."""
+    """The task called ``name`` (a file in :func:`tasks_dir`) or read from the TOML file at path ``name``."""
     path = Path(name)
     if path.suffix != ".toml":
         names = task_names()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -15,6 +16,7 @@ import torch
 from gymnasium.utils.env_checker import check_env
 
 import savibench.envs  # noqa: F401  (registers the env)
+from savibench import tasks
 from savibench.envs import ENV_ID
 from savibench.envs.audionav import SemanticAudioNavEnv, make_batch
 from savibench.envs.core import STOP
@@ -28,6 +30,7 @@ from savibench.tasks import task_names
 from savibench.train.policy import policy_inputs
 
 SMALL = 4  # episodes per small runtime: they land in the first scenes of the split
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -41,6 +44,44 @@ def test_check_env_every_task(task):
     check_env(env.unwrapped, skip_render_check=True)
     obs, _ = env.reset(seed=0)
     assert set(obs) == set(env.unwrapped.runtime.task.observations)
+
+
+def test_a_wheel_carries_every_task_file_where_tasks_dir_looks(tmp_path, monkeypatch):
+    # setuptools' build_py, configured by pyproject.toml alone, as `pip install .` runs it
+    from setuptools import find_packages
+    from setuptools.config.pyprojecttoml import apply_configuration
+    from setuptools.dist import Distribution
+
+    monkeypatch.chdir(REPO)
+    dist = apply_configuration(Distribution(), REPO / "pyproject.toml")
+    found = find_packages(str(REPO), include=["savibench", "savibench.*"])
+    assert sorted(dist.packages) == sorted([*found, "savibench._tasks"]), "pyproject.toml's package list is stale"
+    dist.include_package_data = False  # no egg_info run, so nothing is written into the repository
+    dist.script_name = "setup.py"  # what build_py excludes from the modules; a real build names it too
+    build_py = dist.get_command_obj("build_py")
+    build_py.build_lib = str(tmp_path)
+    build_py.ensure_finalized()
+    build_py.run()
+    installed = tmp_path / tasks.PACKAGED_TASKS.relative_to(Path(tasks.__file__).resolve().parents[1])
+    assert sorted(p.name for p in installed.glob("*.toml")) == sorted(p.name for p in (REPO / "tasks").glob("*.toml"))
+    assert (tmp_path / "savibench" / "tasks.py").is_file()
+
+
+def test_tasks_dir_prefers_an_installed_wheels_task_files_then_the_repository(tmp_path, monkeypatch):
+    monkeypatch.delenv("SAVIBENCH_TASKS", raising=False)
+    here = tasks.PACKAGED_TASKS if tasks.PACKAGED_TASKS.is_dir() else tasks.REPOSITORY_TASKS
+    assert tasks.tasks_dir() == here
+    packaged = tmp_path / "_tasks"
+    packaged.mkdir()
+    shutil.copy(REPO / "tasks" / "unheard.toml", packaged)
+    monkeypatch.setattr(tasks, "PACKAGED_TASKS", packaged)
+    assert tasks.tasks_dir() == packaged and tasks.task_names() == ["unheard"]
+    assert tasks.load_task("unheard").path == str(packaged / "unheard.toml")
+    monkeypatch.setattr(tasks, "PACKAGED_TASKS", tmp_path / "missing")
+    assert tasks.tasks_dir() == tasks.REPOSITORY_TASKS
+    monkeypatch.setenv("SAVIBENCH_TASKS", str(packaged))
+    monkeypatch.setattr(tasks, "PACKAGED_TASKS", REPO / "tasks")
+    assert tasks.tasks_dir() == packaged
 
 
 def test_same_seed_same_observations(unheard_runtime):
