@@ -1,7 +1,7 @@
 """The reproduction plan: every leaderboard entry, how it is trained, evaluated and submitted, in one file.
 
-``leaderboards/plan.toml`` lists the entries; ``savibench reproduce`` runs them in order and can be stopped and
-started again at any point (``--dry-run`` prints the commands instead, so the plan doubles as a script)::
+The repository's ``leaderboards/plan.toml`` lists the entries; ``savibench reproduce`` runs them in order and can
+be stopped and started again at any point (``--dry-run`` prints the commands instead, so the plan doubles as a script)::
 
     preset = "cpu"
     budget = 2000000          # env steps of every learning agent (a two-stage agent's stages together)

@@ -15,10 +15,10 @@ episode slot with a seeded generator (:class:`savibench.train.agent.LearnedAgent
 reads the spectrogram as log levels (:func:`savibench.train.encoders.audio_levels`).
 
 Shipped weights (``weights/chen-unheard-cpu.pt``, float16): seed 0 of ``savibench train --agent chen
---task unheard --preset cpu --steps 2000000`` on homes g4 with acoustics a2 (the plan's budget,
-``leaderboards/plan.toml``); ``savibench eval --agent chen`` uses them when no --checkpoint is given.
-Its run (metrics, resumable checkpoint) is ``leaderboards/runs/chen-unheard-cpu-g4a2-s0``. On the distractor
-task, whose target category the policy reads as an extra input, it uses ``weights/chen-distractor-cpu.pt``
+--task unheard --preset cpu --steps 2000000`` on homes g4 with acoustics a2 (the plan's budget, in
+the repository's ``leaderboards/plan.toml``); ``savibench eval --agent chen`` uses them when no --checkpoint is given.
+Its run (metrics, resumable checkpoint) is the repository's ``leaderboards/runs/chen-unheard-cpu-g4a2-s0``. On the
+distractor task, whose target category the policy reads as an extra input, it uses ``weights/chen-distractor-cpu.pt``
 instead: the same recipe with ``--task distractor`` (``leaderboards/runs/chen-distractor-cpu-g4a2-s0``).
 
     savibench train --agent chen --task unheard --preset cpu --out runs/chen

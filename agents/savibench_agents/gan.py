@@ -15,8 +15,8 @@ one-hot category (the task's ``category`` observation) is also an input of the l
 paper does for SAVi's; a checkpoint trained without it is refused there.
 
 Weights: ``--checkpoint`` takes a supervised checkpoint (``RUN_DIR/best.pt`` of ``savibench data train``). When none
-is given the shipped float16 weights are used: ``weights/gan-location-cpu.pt`` (the best epoch of
-``leaderboards/runs/gan-unheard-cpu-g4a2-s0``, homes g4, acoustics a2), and on the distractor task
+is given the shipped float16 weights are used: ``weights/gan-location-cpu.pt`` (the best epoch of the
+repository's ``leaderboards/runs/gan-unheard-cpu-g4a2-s0``, homes g4, acoustics a2), and on the distractor task
 ``weights/gan-location-category-cpu.pt`` (the category-reading predictor of
 ``leaderboards/runs/gan-distractor-cpu-g4a2-s0``, trained on pairs that also hear a distractor). The leaderboard
 entries were made with the runs' float32 ``best.pt``; the float16 distractor weights give the entry's Success and

@@ -15,7 +15,7 @@ Training: PPO with the training preset's settings (``paper``: SAVi's official on
 same but 32 envs, 64-step rollouts and lr 1e-3, see :mod:`savibench.train.trainer`).
 
 Shipped weights (``weights/objectgoal-unheard-cpu.pt``, float16): seed 0 of ``savibench train --agent
-objectgoal --task unheard --preset cpu``. It hears nothing, so the same weights serve every task.
+objectgoal --task unheard --preset cpu --steps 2000000``. It hears nothing, so the same weights serve every task.
 
     savibench train --agent objectgoal --task unheard --preset cpu --out runs/objectgoal
     savibench eval --agent objectgoal --checkpoint runs/objectgoal/best.pt --task unheard --perfect-stopping

@@ -5,7 +5,7 @@ through silence by f_λ.
 The network is :class:`savibench.train.descriptor_policy.GoalDescriptorPolicy`: SMT+Audio's memory, pose encoding,
 fusion, transformer and heads (:mod:`savibench.train.scene_memory`), and the goal descriptor f_D with f_λ
 (:class:`~savibench.train.descriptor_policy.GoalDescriptor`). The category predictor is pretrained offline and
-frozen: by default the shipped ``weights/savi-category-cpu.pt`` (float16), the best epoch of
+frozen: by default the shipped ``weights/savi-category-cpu.pt`` (float16), the best epoch of the repository's
 ``leaderboards/runs/descriptor-category-g4a2-cpu-s0`` (``savibench data train --module category`` on 20k pairs of
 homes g4 with acoustics a2, 87.6 % val accuracy); ``--category-checkpoint`` takes another (refused in one line if it
 is not a category predictor of the run's preset). The location predictor trains on each update's rollout (5 epochs

@@ -8,8 +8,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-app = typer.Typer(help="Benchmarks: scene build, audio, env stepping, training; observation diagnostics.",
-                  no_args_is_help=True)
+app = typer.Typer(help="Benchmarks: scene build, audio, env stepping, training, room acoustics; observation "
+                  "diagnostics.", no_args_is_help=True)
 console = Console()
 
 

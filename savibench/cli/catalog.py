@@ -13,8 +13,9 @@ from savibench.errors import SavibenchError
 
 console = Console()
 tasks_app = typer.Typer(help="List and show task files.", no_args_is_help=True)
-episodes_app = typer.Typer(help="Generate and inspect episode datasets.", no_args_is_help=True)
-agents_app = typer.Typer(help="List installed agent plugins.", no_args_is_help=True)
+episodes_app = typer.Typer(help="Generate episode datasets.", no_args_is_help=True)
+agents_app = typer.Typer(help="List installed agent plugins; export a checkpoint's weights as float16.",
+                         no_args_is_help=True)
 
 
 @tasks_app.command("list")

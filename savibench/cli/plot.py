@@ -1,4 +1,4 @@
-"""``savibench plot``: figures from results files."""
+"""``savibench plot``: figures from results files and training runs."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from rich.console import Console
 
 from savibench.cli.train import plot_training_command
 
-app = typer.Typer(help="Figures from results files: success vs silence, an episode's trajectory.",
-                  no_args_is_help=True)
+app = typer.Typer(help="Figures: success vs silence and an episode's trajectory (results files); learning curves "
+                  "(run directories).", no_args_is_help=True)
 console = Console()
 
 

@@ -1,4 +1,4 @@
-"""``savibench sounds``: build, list and export the sound bank (object sounds and distractors)."""
+"""``savibench sounds``: build, list and export the sound bank (object sounds and distractors); listen at a pose."""
 
 from __future__ import annotations
 
@@ -19,7 +19,8 @@ from savibench.sim.sounds import (
     write_wav,
 )
 
-app = typer.Typer(help="Build, list and export the sound bank: object sounds and distractors.", no_args_is_help=True)
+app = typer.Typer(help="Build, list and export the sound bank (object sounds and distractors); listen at a pose.",
+                  no_args_is_help=True)
 console = Console()
 
 SOUND_BANK = typer.Option(None, "--sound-bank", help="Your own sound bank (SoundSpaces layout); default: synthetic.")
