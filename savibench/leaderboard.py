@@ -400,8 +400,8 @@ def budget_text(entry: dict) -> str:
     if text is None:
         return "-"
     details = [f"{budget['training_preset']} preset"] if budget.get("training_preset") else []
-    if budget.get("training_epochs"):
-        details.append(f"{budget['training_epochs']} epochs")
+    if budget.get("training_epochs"):  # the epoch of the shipped checkpoint: the best on val, not how many ran
+        details.append(f"best epoch {budget['training_epochs']}")
     if budget.get("training_stage_steps"):
         details.append(f"{len(budget['training_stage_steps'])} stages")
     if budget.get("training_task") and budget["training_task"] != entry.get("task"):

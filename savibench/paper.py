@@ -82,8 +82,7 @@ TABLE2_DISTRACTOR = PaperTable(
 TABLE3_ABLATIONS = PaperTable(
     title="Table 3, SAVi's ablations (unheard sounds)",
     source="main paper, Table 3 ('Ablation experiment results'); the GRU row is the supplementary table "
-           "'Ablation of our policy network with a typical RNN+MLP' (SAVi w/ RNN+MLP); the oracle-descriptor "
-           "SPL is the supplementary section 'Ablation with True Goal Category and Location' (65 % SPL)",
+           "'Ablation of our policy network with a typical RNN+MLP' (SAVi w/ RNN+MLP)",
     columns=NAVIGATION_COLUMNS,
     rows={
         "Full model": (24.8, 17.2, 13.2, 9.9, 14.7),
@@ -91,7 +90,6 @@ TABLE3_ABLATIONS = PaperTable(
         "L_t-only": (23.9, 16.2, 13.5, 9.3, 13.8),
         "w/o aggregation": (21.9, 14.3, 11.1, 9.7, 13.4),
         "SAVi w/ RNN+MLP": (21.4, 15.4, 12.6, 9.8, 11.2),
-        "true goal category and location": (None, 65.0, None, None, None),
     },
 )
 
@@ -125,5 +123,12 @@ PAPER_DIFFERENCES = {
     "random-category": ("Success and SPL up to 8 below the full model",
                         "main paper, 'Analyzing the goal descriptor': injecting a random category label instead of "
                         "C_t at the episode's start drops Success and SPL by up to 8 %"),
+    "oracle-descriptor": ("65 SPL on heard sounds, against 24 with predicted descriptors",
+                          "supplementary, 'Ablation with True Goal Category and Location': 65 % SPL 'compared to the "
+                          "24 % SPL under the same setting but with predicted descriptors'; 24.0 is SAVi's heard SPL "
+                          "in Table 1 (unheard: 17.2), so the setting is heard sounds"),
 }
 """Ablations the paper reports only as a difference to the full model: (the difference, where it says so)."""
+
+ORACLE_DESCRIPTOR_HEARD_SPL = 65.0
+"""SAVi's SPL given the true goal category and location, on heard sounds (PAPER_DIFFERENCES['oracle-descriptor'])."""

@@ -38,7 +38,8 @@ def cumulative_success(records: list[dict]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _agent_label(results: dict, with_task: bool) -> str:
-    label = f"{results['agent']['name']} {results['agent']['version']}"
+    variant = f"/{results['agent']['variant']}" if results["agent"].get("variant") else ""  # e.g. an ablation
+    label = f"{results['agent']['name']}{variant} {results['agent']['version']}"
     if results["perfect_stopping"]:
         label += " + perfect stopping"
     if with_task:
@@ -84,11 +85,11 @@ def plot_silence(results_files: list[Path], out: Path) -> Path:
         if twin is not None:  # drawn dashed on top of its twin, which it would otherwise hide
             label, style = f"{label}; same curve as {runs[twin]['agent']['name']}", (0, (4, 3))
         ax.step(np.r_[0.0, x, right], np.r_[0.0, y, y[-1]] * 100, where="post", label=label, linestyle=style)
-    ax.axvline(1.0, color="gray", linestyle="--", linewidth=1)
-    ax.text(1.02, 0.98, "sound ends before\nthe shortest path arrives", transform=ax.get_xaxis_transform(),
-            fontsize=7, va="top", color="gray")
+    ax.axvline(1.0, color="gray", linestyle="--", linewidth=1,
+               label="x > 1: the sound ends before the shortest path arrives")  # in the legend: no text on curves
     ax.set_xlim(0, right)
-    ax.set_ylim(bottom=0)
+    top = max(float(y[-1]) for _, y in curves) * 100
+    ax.set_ylim(bottom=-0.03 * max(top, 1.0))  # a curve near 0 % stays visible above the axis
     ax.set_xlabel("silence ratio x = n* / sound duration (steps)")
     ax.set_ylabel("cumulative success (% of all episodes)")
     ax.set_title(f"Cumulative success vs silence ratio on {', '.join(tasks)} ({_made_on(runs)})\n"

@@ -112,3 +112,13 @@ def test_plot_cli(tmp_path):
     assert trajectory.exit_code == 0, trajectory.output
     assert_png(tmp_path / "s.png")
     assert_png(tmp_path / "t.png")
+
+
+def test_an_ablations_curve_is_named_by_its_variant_in_the_legend():
+    from savibench.plots import _agent_label
+
+    results = {"agent": {"name": "savi", "version": "1.0", "variant": "oracle-descriptor"}, "perfect_stopping": False,
+               "task": "unheard", "aggregate": {"success": {"mean": 0.126}}, "episodes": [{}] * 1000, "budget": {}}
+    assert _agent_label(results, with_task=False) == "savi/oracle-descriptor 1.0: 12.6% of 1000"
+    full = {**results, "agent": {"name": "savi", "version": "1.0"}}
+    assert _agent_label(full, with_task=False) == "savi 1.0: 12.6% of 1000"

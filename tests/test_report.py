@@ -90,7 +90,7 @@ def test_a_paper_agent_sits_beside_the_papers_row_and_older_homes_are_kept_apart
     table = _unheard_table(build_report(root).markdown)
     assert f"| Chen et al. (AV-Nav) | chen 1.0 | {success} |" in table
     assert table.index(paper) > table.index("| Chen et al. (AV-Nav) |")
-    assert "| SAVi | not yet |" in table
+    assert "| SAVi | not yet (not trained yet: `savibench reproduce --agent savi` trains and enters it) |" in table
     board = json.loads((root / "unheard.json").read_text())
     board["entries"][0]["generator_version"] = "g1"
     (root / "unheard.json").write_text(json.dumps(board))
@@ -162,6 +162,16 @@ def test_a_descriptor_runs_homes_are_the_recorded_ones_else_its_folder_names():
     assert homes_of("runs/descriptor-location-cpu-s0") == "not recorded"
 
 
+def test_a_descriptor_runs_acoustics_are_the_recorded_ones_else_its_folder_names_else_a1_for_older_homes():
+    from savibench.report.sections import made_on
+
+    assert made_on("runs/gan-unheard-cpu-g4a2-s0/best.pt") == "homes g4, acoustics a2"
+    assert made_on("runs/x-g4a2-s0", {"simulator": {"generator_version": "g5", "acoustics_version": "a3"}}) == \
+        "homes g5, acoustics a3"
+    assert made_on("runs/descriptor-category-g3-cpu-s0") == "homes g3, acoustics a1"  # before acoustics versions
+    assert made_on("runs/descriptor-location-cpu-s0") == "homes not recorded, acoustics not recorded"
+
+
 def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp_path, small_results):
     from savibench.reproduce import simulator_tag
 
@@ -181,7 +191,7 @@ def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp
     run(f"savi-unheard-cpu-{tag}-s0/stage-1", {"agent": "savi", "task": "unheard", "steps": 200}, train)
     ablation = {"agent": "savi", "task": "unheard", "steps": 200, "ablation": "oracle-descriptor"}
     # stage 2 only, from the full model's stage 1: its 100 steps count on from that stage's 200
-    run(f"savi-oracle-descriptor-unheard-cpu-{tag}-s0", ablation, train, stages=({"steps": 200},))
+    run(f"savi-oracle-descriptor-unheard-cpu-{tag}-s0", ablation, train, stages=({"steps": 200, "wall_seconds": 3600},))
     run("chen-unheard-cpu-g1a0-s0", {"agent": "chen", "task": "unheard", "steps": 400}, train)  # older homes
     run(f"gan-unheard-cpu-{tag}-s0", {"agent": "gan", "epochs": 3}, [{"kind": "train", "epoch": 1}])  # offline
     write_report(root)
@@ -189,10 +199,17 @@ def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp
     assert f"(figures/training_{tag}.png)" in markdown and (root / "figures" / f"training_{tag}.png").is_file()
     assert (f"| `runs/chen-unheard-cpu-{tag}-s0` | chen | unheard | 100 of 400 | 12.5% of 8 at 100 steps | 0.5 h |"
             in markdown)
-    assert f"| `runs/savi-unheard-cpu-{tag}-s0` | savi | unheard | 100 of 200 (stage 1 of 2) |" in markdown
+    assert f"| `runs/savi-unheard-cpu-{tag}-s0` | savi | unheard | 100 of 200 in stage 1 of 2 |" in markdown
+    # both stages' steps and wall time, the shared stage 1's said apart
     assert (f"| `runs/savi-oracle-descriptor-unheard-cpu-{tag}-s0` | savi (oracle-descriptor) | unheard | "
-            "300 of 400 (stage 2 of 2; stage 1 shared) |") in markdown
+            "300 of 400 over both stages (in stage 2 of 2; stage 1 shared) | 12.5% of 8 at 300 steps | "
+            "1.5 h (of which stage 1, shared: 1.0 h) |") in markdown
     assert "g1a0" not in markdown and f"gan-unheard-cpu-{tag}" not in markdown.split("## Training curves")[1]
+    # a method without an entry whose run is committed says where it stands, on the tasks its run is for
+    heard = markdown.split("### Heard sounds")[1].split("### Unheard sounds")[0]
+    assert f"| SAVi | not yet (`runs/savi-unheard-cpu-{tag}-s0` is training or not yet evaluated;" in heard
+    distractor = markdown.split("## Table 2")[1].split("## Table 3")[0]
+    assert "| SAVi | not yet (not trained yet: `savibench reproduce --agent savi`" in distractor
 
 
 def test_an_ablations_entry_fills_its_table_3_row_and_its_claim(tmp_path, small_results):
@@ -203,5 +220,16 @@ def test_an_ablations_entry_fills_its_table_3_row_and_its_claim(tmp_path, small_
     rows = build_report(root, replay=False).markdown.splitlines()
     row = next(line for line in rows if line.startswith("| true category and location (oracle-descriptor) |"))
     assert "not yet" not in row and "savi/oracle-descriptor" in row
-    claim = next(line for line in rows if line.startswith("| SAVi given the true descriptor (oracle-descriptor)"))
+    claim = next(line for line in rows if line.startswith("| SAVi given the true descriptor (oracle-descriptor) above "
+                                                         "SAVi (unheard)"))
     assert "no entry" not in claim
+    heard = next(line for line in rows if line.startswith("| SAVi given the true descriptor (oracle-descriptor) above "
+                                                         "SAVi (heard: the paper's setting)"))
+    assert "| 65.0 vs 24.0 |" in heard and "not yet (no entry: savi/oracle-descriptor on heard" in heard
+
+
+def test_a_claims_bound_that_rounds_to_zero_keeps_its_sign_and_digits():
+    from savibench.report.claims import points
+
+    assert points(0.026) == "+2.6" and points(-0.0004) == "-0.04" and points(0.00004) == "+0.004"
+    assert points(0.0) == "0.0"

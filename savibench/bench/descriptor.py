@@ -141,9 +141,20 @@ def plot_descriptor(result: dict, out: Path) -> Path:
         left.plot(centres, [b["aggregated"]["baseline_error_m"] for b in result["by_distance"]], "k:",
                   label="baseline aggregated by f_λ")
     left.set(xlabel="geodesic distance to the goal (m)", ylabel="location error (m)")
-    right.set(xlabel="geodesic distance to the goal (m)", ylabel="category accuracy (%)")
+    right.set(xlabel="geodesic distance to the goal (m)", ylabel="category accuracy (%)", ylim=(0, 100))
+    left.set_ylim(bottom=0)
     left.legend()
     right.legend()
+    simulator = result.get("simulator") or {}
+    made_on = (f"homes {simulator['generator_version']}, acoustics {simulator['acoustics_version']}" if simulator
+               else "homes and acoustics not recorded")
     figure.suptitle(f"goal descriptor on {result['task']} {result['split']}, {result['episodes']} episodes walked by "
-                    f"{result['walker']}")
+                    f"{result['walker']} ({made_on})\nlocation predictor {_run_name(result['location_checkpoint'])}, "
+                    f"category predictor {_run_name(result['category_checkpoint'])}", fontsize=10)
     return save_figure(figure, out)
+
+
+def _run_name(checkpoint: str) -> str:
+    """The run folder of a checkpoint path ('runs/gan-unheard-cpu-g4a2-s0/best.pt' -> 'gan-unheard-cpu-g4a2-s0')."""
+    path = Path(checkpoint)
+    return path.parent.name if path.suffix == ".pt" and path.parent.name else path.name

@@ -14,6 +14,7 @@ from savibench.errors import SavibenchError
 from savibench.leaderboard import METRIC_LABELS, compare
 from savibench.metrics import METRICS, PairedDifference, paired_difference
 from savibench.paper import (
+    ORACLE_DESCRIPTOR_HEARD_SPL,
     PAPER_DIFFERENCES,
     TABLE1_HEARD,
     TABLE1_UNHEARD,
@@ -93,9 +94,11 @@ def paper_claims() -> list[Claim]:
     claims.append(Claim(ABLATIONS[1], "unheard", ABLATIONS[0], "unheard", "success",
                         _paper_pair(TABLE3_ABLATIONS, "L_t-only", TABLE3_ABLATIONS, "C_t-only", "success"),
                         "SAVi's l-only above its c-only (unheard: L_t matters more)"))
-    claims.append(Claim(ORACLE_DESCRIPTOR, "unheard", FULL_SAVI, "unheard", "spl",
-                        _paper_pair(TABLE3_ABLATIONS, ORACLE_DESCRIPTOR.paper, TABLE3_ABLATIONS, "Full model", "spl"),
-                        "SAVi given the true descriptor (oracle-descriptor) above SAVi (unheard)"))
+    oracle_heard = f"{ORACLE_DESCRIPTOR_HEARD_SPL:.1f} vs {TABLE1_HEARD.rows[SAVI.paper][METRICS.index('spl')]:.1f}"
+    claims += [Claim(ORACLE_DESCRIPTOR, "heard", FULL_SAVI, "heard", "spl", oracle_heard,
+                     "SAVi given the true descriptor (oracle-descriptor) above SAVi (heard: the paper's setting)"),
+               Claim(ORACLE_DESCRIPTOR, "unheard", FULL_SAVI, "unheard", "spl", "- (reported on heard only)",
+                     "SAVi given the true descriptor (oracle-descriptor) above SAVi (unheard)")]
     return claims
 
 
@@ -136,10 +139,19 @@ def difference(sources: Sources, claim: Claim) -> PairedDifference | str:
         return unpaired
 
 
+def points(value: float) -> str:
+    """A difference (a fraction) in signed points with one decimal, or two where one would print a non-zero
+    bound as +0.0 or -0.0 (a reader could not tell it from 0, which decides the verdict)."""
+    shown = f"{value * 100:+.1f}"
+    if value != 0 and float(shown) == 0:
+        shown = f"{value * 100:+.2g}"
+    return "0.0" if value == 0 else shown
+
+
 def _cells(outcome: PairedDifference | str) -> list[str]:
     if isinstance(outcome, str):
         return ["", outcome]
-    return [f"{outcome.mean * 100:+.1f} [{outcome.ci_low * 100:+.1f}, {outcome.ci_high * 100:+.1f}] pts "
+    return [f"{points(outcome.mean)} [{points(outcome.ci_low)}, {points(outcome.ci_high)}] pts "
             f"({outcome.n_episodes} episodes, {outcome.n_scenes} scenes)", f"**{verdict(outcome)}**"]
 
 

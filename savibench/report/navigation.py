@@ -63,9 +63,10 @@ ABLATIONS = (
     Method("off-policy location predictor (off-policy)", "savi", None, "off-policy"),
     Method("random category at the start (random-category)", "savi", None, "random-category"),
 )
-ORACLE_DESCRIPTOR = Method("true category and location (oracle-descriptor)", "savi",
-                           "true goal category and location", "oracle-descriptor")
+ORACLE_DESCRIPTOR = Method("true category and location (oracle-descriptor)", "savi", None, "oracle-descriptor")
 TABLE3_METHODS = (FULL_SAVI, *ABLATIONS, ORACLE_DESCRIPTOR)
+HEARD_ORACLE_METHODS = (Method("Full model", "savi", "SAVi"), ORACLE_DESCRIPTOR)
+"""The oracle descriptor in the paper's setting for it (heard sounds), beside the full model."""
 
 PAPER_TABLES = {"heard": TABLE1_HEARD, "unheard": TABLE1_UNHEARD, "distractor": TABLE2_DISTRACTOR}
 PAPER_SETTING = ("SoundSpaces' Matterport3D scans; every learning agent trained for 300M steps (ObjectGoal RL "
@@ -129,12 +130,30 @@ def method_rows(sources: Sources, task: str, method: Method, paper: PaperTable) 
         rows = [[method.title, *entry_cells(sources, entry)]]
     else:
         older = [homes_of(e) for e in sources.find(task, method.label, method.ablation)]
-        why = f"not yet (an entry made on homes {', '.join(older)} is listed apart)" if older else "not yet"
+        why = (f"not yet (an entry made on homes {', '.join(older)} is listed apart)" if older
+               else f"not yet ({_why_not_yet(sources, task, method)})")
         rows = [[method.title, why, *[""] * (len(COLUMNS) - 2)]]
     paper_line = paper_row(paper, method.paper)
     if paper_line is None and method.ablation in PAPER_DIFFERENCES:
         paper_line = ["", f"*paper: {PAPER_DIFFERENCES[method.ablation][0]}*", *[""] * (len(COLUMNS) - 2)]
     return rows + ([paper_line] if paper_line else [])
+
+
+def _why_not_yet(sources: Sources, task: str, method: Method) -> str:
+    """Where a method without an entry stands: its committed run still training, or none started yet."""
+    from savibench.report.training import run_config, training_runs
+
+    agent = method.label.split("+")[0]
+    trained_on = {task, "unheard"} if task == "heard" else {task}  # heard entries come from the unheard runs
+    for run in training_runs(sources):
+        config = run_config(run)
+        if config.get("agent") == agent and config.get("ablation") == method.ablation and \
+                config.get("task") in trained_on:
+            return f"`runs/{run.name}` is training or not yet evaluated; the training table says how far it got"
+    if agent in ("oracle", "random"):
+        return "no entry"
+    flag = f" --ablation {method.ablation}" if method.ablation else ""
+    return f"not trained yet: `savibench reproduce --agent {agent}{flag}` trains and enters it"
 
 
 def _caption(sources: Sources, task: str, methods: tuple[Method, ...], paper: PaperTable) -> list[str]:
@@ -178,10 +197,16 @@ def table2(sources: Sources) -> list[str]:
 
 def table3(sources: Sources) -> list[str]:
     """Table 3: SAVi's ablations on unheard sounds (rows 'not yet' until their entries exist)."""
+    prose = [f"{ablation}: {source}" for ablation, (_, source) in PAPER_DIFFERENCES.items()]
     return ["## Table 3: SAVi's ablations (unheard sounds)", "",
             "An ablation's entry is the agent `savi` with that variant (`savibench train --agent savi --ablation "
-            "NAME`; on the boards `savi/NAME`).", "",
-            *navigation_table(sources, "unheard", TABLE3_METHODS, TABLE3_ABLATIONS)]
+            "NAME`; on the boards `savi/NAME`). Rows of the paper given only as a difference to the full model "
+            "(*paper:* lines) come from its text: " + "; ".join(prose) + ".", "",
+            *navigation_table(sources, "unheard", TABLE3_METHODS, TABLE3_ABLATIONS),
+            "### The true descriptor on heard sounds", "",
+            "The paper measured the oracle descriptor on heard sounds only (65 % SPL against SAVi's 24 %); the same "
+            "run, evaluated there:", "",
+            *navigation_table(sources, "heard", HEARD_ORACLE_METHODS, TABLE1_HEARD)]
 
 
 def _known(entry: dict) -> bool:

@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections import defaultdict
 from pathlib import Path
 
-from savibench.leaderboard import budget_text, format_metric
+from savibench.leaderboard import budget_text, entry_label, format_metric
 from savibench.report.navigation import markdown_table
 from savibench.report.sources import DEFAULT_ACOUSTICS, NAVIGATION_TASKS, Sources
 from savibench.sim.presets import GENERATOR_VERSION
@@ -16,7 +16,9 @@ COLUMNS = ("Results file", "Agent", "Success", "SPL", "DTG (m)", "Budget", "Seed
 
 
 def _label(results: dict) -> str:
-    return results["agent"]["name"] + ("+perfect-stopping" if results["perfect_stopping"] else "")
+    """As the boards name an entry: agent, '/VARIANT' (an ablation), '+perfect-stopping'."""
+    return entry_label({"agent": results["agent"]["name"], "variant": results["agent"].get("variant"),
+                        "perfect_stopping": results["perfect_stopping"]})
 
 
 def _row(sources: Sources, path: Path, results: dict) -> list[str]:

@@ -18,7 +18,7 @@ import numpy as np
 from savibench.leaderboard import entry_label
 from savibench.paper import DESCRIPTOR_ACCURACY, DISTRACTOR_MATRIX
 from savibench.report.navigation import METHODS, markdown_table
-from savibench.report.sources import NAVIGATION_TASKS, Sources, is_current
+from savibench.report.sources import DEFAULT_ACOUSTICS, NAVIGATION_TASKS, Sources, is_current
 from savibench.sim.presets import GENERATOR_VERSION
 
 
@@ -75,7 +75,7 @@ def silence_section(sources: Sources) -> tuple[list[str], list[Figure]]:
 
 
 # --- goal descriptor ----------------------------------------------------------------------------
-_HOMES = re.compile(r"-(g\d+)(?:a\d+)?(?:-|$)")
+_HOMES = re.compile(r"-(g\d+)(a\d+)?(?:-|$)")
 
 
 def homes_of(path: str | Path, record: dict | None = None) -> str:
@@ -87,6 +87,18 @@ def homes_of(path: str | Path, record: dict | None = None) -> str:
         return recorded
     found = [m.group(1) for part in Path(path).parts if (m := _HOMES.search(part))]
     return found[-1] if found else "not recorded"
+
+
+def made_on(path: str | Path, record: dict | None = None) -> str:
+    """'homes g4, acoustics a2': the versions a run or bench file records, else those its folder's name gives; a
+    name without an acoustics version predates them (acoustics a1, as for entries without the field)."""
+    simulator = (record or {}).get("simulator") or {}
+    homes = homes_of(path, record)
+    acoustics = simulator.get("acoustics_version")
+    if acoustics is None:
+        named = [m.group(2) for part in Path(path).parts if (m := _HOMES.search(part))]
+        acoustics = (named[-1] or DEFAULT_ACOUSTICS) if named else "not recorded"
+    return f"homes {homes}, acoustics {acoustics}"
 
 
 def _best_epoch(metrics_file: Path) -> dict | None:
@@ -101,23 +113,27 @@ def _offline_row(sources: Sources, run: Path, config: dict) -> list[str] | None:
     if best is None:
         return None
     objective, baseline = config["objective"], config.get("baseline", {})
-    if objective == "location":
+    if objective.startswith("location"):
         score = f"{best['val_error_m']:.2f} m"
         against = f"{baseline['mean_error_m']:.2f} m (train mean)" if "mean_error_m" in baseline else "-"
     else:
         score = f"{best['val_accuracy']:.1%}"
         against = f"{baseline['majority_accuracy']:.1%} (majority)" if "majority_accuracy" in baseline else "-"
     train, val = config["config"]["train"], config["config"]["val"]
-    return [f"`{run.relative_to(sources.root).as_posix()}`", objective, homes_of(run, config),
+    return [f"`{run.relative_to(sources.root).as_posix()}`", objective, made_on(run, config),
             f"{train['pairs']:,} / {val['pairs']:,}", f"{best['epoch']} of {config['config']['epochs']}", score,
             against]
+
+
+OFFLINE_OBJECTIVES = ("location", "location-with-category", "category")
+"""The descriptor modules ``savibench data train`` trains (location-with-category: the distractor task's)."""
 
 
 def _offline_runs(sources: Sources) -> list[tuple[Path, dict]]:
     runs = []
     for path in sorted(sources.runs().rglob("run.json")):
         config = json.loads(path.read_text())
-        if config.get("objective") in ("location", "category"):
+        if config.get("objective") in OFFLINE_OBJECTIVES:
             runs.append((path.parent, config))
     return runs
 
@@ -134,7 +150,7 @@ def _bench_files(sources: Sources) -> list[tuple[Path, dict]]:
 def _bench_rows(sources: Sources, path: Path, result: dict) -> list[list[str]]:
     where = f"`{path.relative_to(sources.root).as_posix()}`"
     walked = f"{result['task']} {result['split']}, {result['episodes']} episodes by {result['walker']}"
-    homes = homes_of(result["location_checkpoint"], result)
+    homes = made_on(result["location_checkpoint"], result)
     old_baseline = " (not aggregated)" if not result.get("aggregated_baseline") else ""
     return [[where if kind == "per_step" else "", homes, walked if kind == "per_step" else "", label,
              f"{result[kind]['steps']:,}", f"{result[kind]['location_error_m']:.2f}",
@@ -162,8 +178,9 @@ def descriptor_section(sources: Sources) -> tuple[list[str], list[Figure]]:
     lines = ["## Goal descriptor accuracy", "",
              "Offline: the location and category predictors trained on `savibench data audio` pairs "
              "(`savibench data train`), scored on the val split's pairs at their best epoch. The homes' version is "
-             "the one the run file records, else (older runs) the one in the run folder's name.", "",
-             *markdown_table(("Run", "Module", "Homes", "Train / val pairs", "Best epoch", "Val score", "Baseline"),
+             "the one the run file records, else (older runs) the one in the run folder's name (a name without an "
+             "acoustics version predates them: acoustics a1).", "",
+             *markdown_table(("Run", "Module", "Made on", "Train / val pairs", "Best epoch", "Val score", "Baseline"),
                              rows), ""]
     benches = _bench_files(sources)
     lines += ["As an agent walks test episodes (`savibench bench descriptor`): location error and category "
@@ -176,7 +193,7 @@ def descriptor_section(sources: Sources) -> tuple[list[str], list[Figure]]:
     table = [row for path, result in benches for row in _bench_rows(sources, path, result)]
     table += [["*paper*", "Matterport3D", "", f"*{name}*", "", f"*{values[0]:.1f}*", "", f"*{values[1]:.1f} %*"]
               for name, values in DESCRIPTOR_ACCURACY.rows.items()]
-    lines += [*markdown_table(("Measured by", "Homes", "Walked", "Aggregation", "Steps", "Location error (m)",
+    lines += [*markdown_table(("Measured by", "Made on", "Walked", "Aggregation", "Steps", "Location error (m)",
                                "Baseline (m)", "Category accuracy"), table), ""]
     if not any(homes_of(result["location_checkpoint"], result) == GENERATOR_VERSION for _, result in benches):
         lines += [_missing_bench(offline, sources), ""]
@@ -187,8 +204,8 @@ def descriptor_section(sources: Sources) -> tuple[list[str], list[Figure]]:
         figures.append(Figure(name, lambda out, result=result: _plot_descriptor(result, out)))
         where = path.relative_to(sources.root).as_posix()
         lines += [f"![goal descriptor against distance, {where}](figures/{name})", "",
-                  f"*Location error and category accuracy against the geodesic distance to the goal, homes "
-                  f"{homes}, from `{where}`.*", ""]
+                  f"*Location error and category accuracy against the geodesic distance to the goal, "
+                  f"{made_on(result['location_checkpoint'], result)}, from `{where}`.*", ""]
     return lines, figures
 
 
@@ -265,7 +282,9 @@ def matrix_section(sources: Sources) -> tuple[list[str], list[Figure]]:
     if not found:
         lines += [f"Missing: no results file of the `matrix` task made on homes {GENERATOR_VERSION} is committed (no "
                   "entry in `leaderboards/matrix.json`, none under `runs/`). Make one with `savibench eval --task "
-                  "matrix --agent AGENT` and `savibench leaderboard submit` it.", ""]
+                  "matrix --agent AGENT` and `savibench leaderboard submit` it. The paper's matrix is SAVi's, which "
+                  "needs SAVi's distractor weights (`runs/savi-distractor-*`; the training table says how far it "
+                  "got).", ""]
     figures = []
     for stem, where, results in found:
         categories, types, table = success_matrix(results)

@@ -38,6 +38,11 @@ def training_runs(sources: Sources) -> list[Path]:
     return sorted(run for run in runs.iterdir() if run.is_dir() and tag in run.name and _stage_configs(run))
 
 
+def run_config(run: Path) -> dict:
+    """The training configuration of a run of :func:`training_runs` (its latest stage's)."""
+    return _stage_configs(run)[-1][1]
+
+
 def _shared_stages(run: Path, stages: list[tuple[Path, dict]]) -> list[dict]:
     """The earlier stages the run's ``run.json`` records that were trained in another run's folder (an ablation's
     stage 1, shared with the full model's run): their records, as the run's header keeps them."""
@@ -53,14 +58,19 @@ def _row(run: Path, train: list[dict], val: list[dict]) -> list[str]:
     shared = _shared_stages(run, stages)
     budget = sum(int(stage["steps"]) for stage in shared) + sum(int(c["steps"]) for _, c in stages)
     count = len(shared) + len(stages)
-    of_two = "" if count == 1 and stages[0][0] == run else f" (stage {count} of 2{'; stage 1 shared' * bool(shared)})"
+    done = f"{train[-1]['steps'] if train else 0:,} of {budget:,}"
+    if count > 1:
+        done += f" over both stages (in stage {count} of 2{'; stage 1 shared' * bool(shared)})"
+    elif stages[0][0] != run:
+        done += " in stage 1 of 2"
     last = val[-1] if val else None
     validation = (f"{last['val_success']:.1%} of {last['val_episodes']} at {last['steps']:,} steps" if last
                   else "not yet")
     hours = sum(_last_wall(folder) for folder, _ in stages) / 3600
+    shared_hours = sum(float(stage.get("wall_seconds", 0.0)) for stage in shared) / 3600
+    wall = f"{hours + shared_hours:.1f} h" + (f" (of which stage 1, shared: {shared_hours:.1f} h)" if shared else "")
     agent = config.get("agent", "?") + (f" ({config['ablation']})" if config.get("ablation") else "")
-    return [f"`runs/{run.name}`", agent, config.get("task", "?"),
-            f"{train[-1]['steps'] if train else 0:,} of {budget:,}{of_two}", validation, f"{hours:.1f} h"]
+    return [f"`runs/{run.name}`", agent, config.get("task", "?"), done, validation, wall]
 
 
 def _last_wall(folder: Path) -> float:
