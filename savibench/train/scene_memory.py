@@ -23,6 +23,7 @@ re-initialises these), ``actor``, ``critic`` (kept from stage 1).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import torch
@@ -41,6 +42,11 @@ from savibench.train.policy import (
     State,
     actor_critic_heads,
 )
+
+# torch's transformer encoder takes its nested-tensor fast path when acting with a padding mask and warns, once
+# per process, that nested tensors are a prototype: noise on every eval. Only the message is silenced; the path
+# (and so every action) stays as it was.
+warnings.filterwarnings("ignore", message="The PyTorch API of nested tensors is in prototype stage")
 
 POSE_SIZE = 4  # forward, rightward, heading, step
 RELATIVE_POSE_SIZE = 5  # x, y, cos, sin, exp(-t)
