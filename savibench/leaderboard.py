@@ -281,6 +281,12 @@ def entry_label(entry: dict) -> str:
     return entry["agent"] + variant + ("+perfect-stopping" if entry["perfect_stopping"] else "")
 
 
+def results_label(results: dict) -> str:
+    """:func:`entry_label` of the entry a results file makes, e.g. 'savi/oracle-descriptor'."""
+    return entry_label({"agent": results["agent"]["name"], "variant": results["agent"].get("variant"),
+                        "perfect_stopping": results["perfect_stopping"]})
+
+
 def _entry(results: dict, stored: str, status: str, detail: str) -> dict:
     return {
         "task": results["task"], "agent": results["agent"]["name"], "agent_version": results["agent"]["version"],
@@ -400,8 +406,8 @@ def budget_text(entry: dict) -> str:
     if text is None:
         return "-"
     details = [f"{budget['training_preset']} preset"] if budget.get("training_preset") else []
-    if budget.get("training_epochs"):  # the epoch of the shipped checkpoint: the best on val, not how many ran
-        details.append(f"best epoch {budget['training_epochs']}")
+    if budget.get("training_epochs"):  # the epoch the evaluated weights were saved at (best.pt: the best on val)
+        details.append(f"weights of epoch {budget['training_epochs']}")
     if budget.get("training_stage_steps"):
         details.append(f"{len(budget['training_stage_steps'])} stages")
     if budget.get("training_task") and budget["training_task"] != entry.get("task"):

@@ -22,7 +22,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from savibench.envs.runtime import TaskRuntime  # noqa: E402
 from savibench.errors import SavibenchError  # noqa: E402
 from savibench.figures import draw_scene_map, save_figure  # noqa: E402
-from savibench.leaderboard import budget_amount, replay_path, results_runtime  # noqa: E402
+from savibench.leaderboard import budget_amount, replay_path, results_label, results_runtime  # noqa: E402
 from savibench.results import load_results  # noqa: E402
 from savibench.sim.types import HEADING_VECTORS  # noqa: E402
 
@@ -38,10 +38,7 @@ def cumulative_success(records: list[dict]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _agent_label(results: dict, with_task: bool) -> str:
-    variant = f"/{results['agent']['variant']}" if results["agent"].get("variant") else ""  # e.g. an ablation
-    label = f"{results['agent']['name']}{variant} {results['agent']['version']}"
-    if results["perfect_stopping"]:
-        label += " + perfect stopping"
+    label = f"{results_label(results)} {results['agent']['version']}"  # e.g. 'savi/oracle-descriptor 1.0'
     if with_task:
         label += f" ({results['task']})"
     label += f": {results['aggregate']['success']['mean']:.1%} of {len(results['episodes'])}"
@@ -83,7 +80,7 @@ def plot_silence(results_files: list[Path], out: Path) -> Path:
         twin = _first_equal_curve(curves[:index], (x, y))
         label, style = labels[index], "-"
         if twin is not None:  # drawn dashed on top of its twin, which it would otherwise hide
-            label, style = f"{label}; same curve as {runs[twin]['agent']['name']}", (0, (4, 3))
+            label, style = f"{label}; same curve as {results_label(runs[twin])}", (0, (4, 3))
         ax.step(np.r_[0.0, x, right], np.r_[0.0, y, y[-1]] * 100, where="post", label=label, linestyle=style)
     ax.axvline(1.0, color="gray", linestyle="--", linewidth=1,
                label="x > 1: the sound ends before the shortest path arrives")  # in the legend: no text on curves

@@ -69,8 +69,7 @@ def test_a_wheel_carries_every_task_file_where_tasks_dir_looks(tmp_path, monkeyp
 
 def test_tasks_dir_prefers_an_installed_wheels_task_files_then_the_repository(tmp_path, monkeypatch):
     monkeypatch.delenv("SAVIBENCH_TASKS", raising=False)
-    here = tasks.PACKAGED_TASKS if tasks.PACKAGED_TASKS.is_dir() else tasks.REPOSITORY_TASKS
-    assert tasks.tasks_dir() == here
+    assert tasks.tasks_dir() == tasks.REPOSITORY_TASKS  # the tests run on a checkout (an editable install)
     packaged = tmp_path / "_tasks"
     packaged.mkdir()
     shutil.copy(REPO / "tasks" / "unheard.toml", packaged)

@@ -351,7 +351,7 @@ def test_an_empty_leaderboard_says_where_it_looked_and_how_to_look_elsewhere(tmp
 def test_budgets_say_how_an_agent_was_trained():
     offline = {"budget": {"training_steps": 0, "training_pairs": 20_000, "training_preset": "cpu",
                           "training_epochs": 4}}
-    assert boards.budget_text(offline) == "20k offline pairs (cpu preset, best epoch 4)"  # not "0 steps"
+    assert boards.budget_text(offline) == "20k offline pairs (cpu preset, weights of epoch 4)"  # not "0 steps"
     staged = {"budget": {"training_steps": 3_000_000, "training_stage_steps": [1_000_000, 2_000_000],
                          "training_preset": "cpu"}}
     assert boards.budget_text(staged) == "3.00M steps (cpu preset, 2 stages)"

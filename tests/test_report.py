@@ -90,7 +90,7 @@ def test_a_paper_agent_sits_beside_the_papers_row_and_older_homes_are_kept_apart
     table = _unheard_table(build_report(root).markdown)
     assert f"| Chen et al. (AV-Nav) | chen 1.0 | {success} |" in table
     assert table.index(paper) > table.index("| Chen et al. (AV-Nav) |")
-    assert "| SAVi | not yet (not trained yet: `savibench reproduce --agent savi` trains and enters it) |" in table
+    assert "| SAVi | not yet |" in table  # no plan.toml beside these boards to say more
     board = json.loads((root / "unheard.json").read_text())
     board["entries"][0]["generator_version"] = "g1"
     (root / "unheard.json").write_text(json.dumps(board))
@@ -170,6 +170,8 @@ def test_a_descriptor_runs_acoustics_are_the_recorded_ones_else_its_folder_names
         "homes g5, acoustics a3"
     assert made_on("runs/descriptor-category-g3-cpu-s0") == "homes g3, acoustics a1"  # before acoustics versions
     assert made_on("runs/descriptor-location-cpu-s0") == "homes not recorded, acoustics not recorded"
+    assert made_on("runs/x-s0", {"simulator": {"generator_version": "g3"}}) == "homes g3, acoustics a1"
+    assert made_on("runs/gan-unheard-cpu-g4a2-s0", {"simulator": None}) == "homes g4, acoustics a2"
 
 
 def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp_path, small_results):
@@ -193,6 +195,12 @@ def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp
     # stage 2 only, from the full model's stage 1: its 100 steps count on from that stage's 200
     run(f"savi-oracle-descriptor-unheard-cpu-{tag}-s0", ablation, train, stages=({"steps": 200, "wall_seconds": 3600},))
     run("chen-unheard-cpu-g1a0-s0", {"agent": "chen", "task": "unheard", "steps": 400}, train)  # older homes
+    (root / "plan.toml").write_text('preset = "cpu"\nbudget = 400\n'
+                                    '[[entry]]\nagent = "savi"\ntrain_task = "unheard"\ntasks = ["heard", "unheard"]\n'
+                                    '[[entry]]\nagent = "savi"\ntrain_task = "distractor"\ntasks = ["distractor"]\n'
+                                    '[[entry]]\nagent = "savi"\nablation = "c-only"\nshares_stage_one = true\n'
+                                    'tasks = ["unheard"]\n')
+    (root / "runs" / f"savi-unheard-cpu-{tag}-s0" / "stage-1" / "checkpoint.pt").write_bytes(b"")
     run(f"gan-unheard-cpu-{tag}-s0", {"agent": "gan", "epochs": 3}, [{"kind": "train", "epoch": 1}])  # offline
     write_report(root)
     markdown = (root / "REPORT.md").read_text()
@@ -205,11 +213,15 @@ def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp
             "300 of 400 over both stages (in stage 2 of 2; stage 1 shared) | 12.5% of 8 at 300 steps | "
             "1.5 h (of which stage 1, shared: 1.0 h) |") in markdown
     assert "g1a0" not in markdown and f"gan-unheard-cpu-{tag}" not in markdown.split("## Training curves")[1]
-    # a method without an entry whose run is committed says where it stands, on the tasks its run is for
+    # a method without an entry says where the plan beside the boards stands for it, on each task it evaluates
     heard = markdown.split("### Heard sounds")[1].split("### Unheard sounds")[0]
-    assert f"| SAVi | not yet (`runs/savi-unheard-cpu-{tag}-s0` is training or not yet evaluated;" in heard
+    assert f"| SAVi | not yet (`runs/savi-unheard-cpu-{tag}-s0` is training; the training table says" in heard
     distractor = markdown.split("## Table 2")[1].split("## Table 3")[0]
-    assert "| SAVi | not yet (not trained yet: `savibench reproduce --agent savi`" in distractor
+    assert "| SAVi | not yet (`savibench reproduce --agent savi --task distractor --ablation none` makes it) |" in \
+        distractor
+    assert "| C_t only (c-only) | not yet (`savibench reproduce --agent savi --task unheard --ablation c-only` makes" \
+        in markdown
+    assert "| Gan et al. | not yet (not in the reproduction plan) |" in heard
 
 
 def test_an_ablations_entry_fills_its_table_3_row_and_its_claim(tmp_path, small_results):
@@ -220,9 +232,7 @@ def test_an_ablations_entry_fills_its_table_3_row_and_its_claim(tmp_path, small_
     rows = build_report(root, replay=False).markdown.splitlines()
     row = next(line for line in rows if line.startswith("| true category and location (oracle-descriptor) |"))
     assert "not yet" not in row and "savi/oracle-descriptor" in row
-    claim = next(line for line in rows if line.startswith("| SAVi given the true descriptor (oracle-descriptor) above "
-                                                         "SAVi (unheard)"))
-    assert "no entry" not in claim
+    assert not any("descriptor (oracle-descriptor) above SAVi (unheard)" in line for line in rows)  # not the paper's
     heard = next(line for line in rows if line.startswith("| SAVi given the true descriptor (oracle-descriptor) above "
                                                          "SAVi (heard: the paper's setting)"))
     assert "| 65.0 vs 24.0 |" in heard and "not yet (no entry: savi/oracle-descriptor on heard" in heard

@@ -124,8 +124,9 @@ def run_descriptor_bench(location_checkpoint: str, category_checkpoint: str, tas
             "by_distance": by_distance}
 
 
-def plot_descriptor(result: dict, out: Path) -> Path:
-    """Location error and category accuracy against geodesic distance, per step and aggregated (PNG)."""
+def plot_descriptor(result: dict, out: Path, made_on: str | None = None) -> Path:
+    """Location error and category accuracy against geodesic distance, per step and aggregated (PNG). ``made_on``
+    names the homes and acoustics (default: the versions ``result`` records)."""
     import matplotlib.pyplot as plt
 
     from savibench.figures import save_figure
@@ -146,8 +147,8 @@ def plot_descriptor(result: dict, out: Path) -> Path:
     left.legend()
     right.legend()
     simulator = result.get("simulator") or {}
-    made_on = (f"homes {simulator['generator_version']}, acoustics {simulator['acoustics_version']}" if simulator
-               else "homes and acoustics not recorded")
+    made_on = made_on or (f"homes {simulator.get('generator_version', 'not recorded')}, acoustics "
+                          f"{simulator.get('acoustics_version', 'not recorded')}")
     figure.suptitle(f"goal descriptor on {result['task']} {result['split']}, {result['episodes']} episodes walked by "
                     f"{result['walker']} ({made_on})\nlocation predictor {_run_name(result['location_checkpoint'])}, "
                     f"category predictor {_run_name(result['category_checkpoint'])}", fontsize=10)
@@ -155,6 +156,9 @@ def plot_descriptor(result: dict, out: Path) -> Path:
 
 
 def _run_name(checkpoint: str) -> str:
-    """The run folder of a checkpoint path ('runs/gan-unheard-cpu-g4a2-s0/best.pt' -> 'gan-unheard-cpu-g4a2-s0')."""
+    """The run of a checkpoint path: 'runs/gan-unheard-cpu-g4a2-s0/best.pt' -> 'gan-unheard-cpu-g4a2-s0' (a
+    two-stage run's 'RUN/stage-1/best.pt' -> 'RUN/stage-1')."""
     path = Path(checkpoint)
-    return path.parent.name if path.suffix == ".pt" and path.parent.name else path.name
+    if path.suffix != ".pt" or not path.parent.name:
+        return path.name
+    return f"{path.parent.parent.name}/stage-1" if path.parent.name == "stage-1" else path.parent.name

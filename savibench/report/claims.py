@@ -95,10 +95,8 @@ def paper_claims() -> list[Claim]:
                         _paper_pair(TABLE3_ABLATIONS, "L_t-only", TABLE3_ABLATIONS, "C_t-only", "success"),
                         "SAVi's l-only above its c-only (unheard: L_t matters more)"))
     oracle_heard = f"{ORACLE_DESCRIPTOR_HEARD_SPL:.1f} vs {TABLE1_HEARD.rows[SAVI.paper][METRICS.index('spl')]:.1f}"
-    claims += [Claim(ORACLE_DESCRIPTOR, "heard", FULL_SAVI, "heard", "spl", oracle_heard,
-                     "SAVi given the true descriptor (oracle-descriptor) above SAVi (heard: the paper's setting)"),
-               Claim(ORACLE_DESCRIPTOR, "unheard", FULL_SAVI, "unheard", "spl", "- (reported on heard only)",
-                     "SAVi given the true descriptor (oracle-descriptor) above SAVi (unheard)")]
+    claims.append(Claim(ORACLE_DESCRIPTOR, "heard", FULL_SAVI, "heard", "spl", oracle_heard,
+                        "SAVi given the true descriptor (oracle-descriptor) above SAVi (heard: the paper's setting)"))
     return claims
 
 
@@ -140,8 +138,8 @@ def difference(sources: Sources, claim: Claim) -> PairedDifference | str:
 
 
 def points(value: float) -> str:
-    """A difference (a fraction) in signed points with one decimal, or two where one would print a non-zero
-    bound as +0.0 or -0.0 (a reader could not tell it from 0, which decides the verdict)."""
+    """A difference (a fraction) in signed points with one decimal, or two significant digits where one decimal
+    would print a non-zero bound as +0.0 or -0.0 (a reader could not tell it from 0, which decides the verdict)."""
     shown = f"{value * 100:+.1f}"
     if value != 0 and float(shown) == 0:
         shown = f"{value * 100:+.2g}"

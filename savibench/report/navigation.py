@@ -9,11 +9,12 @@ listed in its own table.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from savibench.leaderboard import METRIC_LABELS, budget_text, entry_label, format_metric
 from savibench.metrics import METRICS
 from savibench.paper import (
+    ORACLE_DESCRIPTOR_HEARD_SPL,
     PAPER_DIFFERENCES,
     TABLE1_HEARD,
     TABLE1_UNHEARD,
@@ -65,7 +66,7 @@ ABLATIONS = (
 )
 ORACLE_DESCRIPTOR = Method("true category and location (oracle-descriptor)", "savi", None, "oracle-descriptor")
 TABLE3_METHODS = (FULL_SAVI, *ABLATIONS, ORACLE_DESCRIPTOR)
-HEARD_ORACLE_METHODS = (Method("Full model", "savi", "SAVi"), ORACLE_DESCRIPTOR)
+HEARD_ORACLE_METHODS = (replace(SAVI, title="Full model"), ORACLE_DESCRIPTOR)
 """The oracle descriptor in the paper's setting for it (heard sounds), beside the full model."""
 
 PAPER_TABLES = {"heard": TABLE1_HEARD, "unheard": TABLE1_UNHEARD, "distractor": TABLE2_DISTRACTOR}
@@ -130,8 +131,9 @@ def method_rows(sources: Sources, task: str, method: Method, paper: PaperTable) 
         rows = [[method.title, *entry_cells(sources, entry)]]
     else:
         older = [homes_of(e) for e in sources.find(task, method.label, method.ablation)]
+        where = None if older else _why_not_yet(sources, task, method)
         why = (f"not yet (an entry made on homes {', '.join(older)} is listed apart)" if older
-               else f"not yet ({_why_not_yet(sources, task, method)})")
+               else f"not yet ({where})" if where else "not yet")
         rows = [[method.title, why, *[""] * (len(COLUMNS) - 2)]]
     paper_line = paper_row(paper, method.paper)
     if paper_line is None and method.ablation in PAPER_DIFFERENCES:
@@ -139,21 +141,28 @@ def method_rows(sources: Sources, task: str, method: Method, paper: PaperTable) 
     return rows + ([paper_line] if paper_line else [])
 
 
-def _why_not_yet(sources: Sources, task: str, method: Method) -> str:
-    """Where a method without an entry stands: its committed run still training, or none started yet."""
-    from savibench.report.training import run_config, training_runs
+def _why_not_yet(sources: Sources, task: str, method: Method) -> str | None:
+    """Where a method without an entry on ``task`` stands in the reproduction plan beside the boards
+    (``plan.toml``): its run trained or training, or the command that makes the entry; None without a plan."""
+    from savibench.reproduce import NO_ABLATION, is_started, load_plan, run_folder, trained
 
-    agent = method.label.split("+")[0]
-    trained_on = {task, "unheard"} if task == "heard" else {task}  # heard entries come from the unheard runs
-    for run in training_runs(sources):
-        config = run_config(run)
-        if config.get("agent") == agent and config.get("ablation") == method.ablation and \
-                config.get("task") in trained_on:
-            return f"`runs/{run.name}` is training or not yet evaluated; the training table says how far it got"
-    if agent in ("oracle", "random"):
-        return "no entry"
-    flag = f" --ablation {method.ablation}" if method.ablation else ""
-    return f"not trained yet: `savibench reproduce --agent {agent}{flag}` trains and enters it"
+    path = sources.root / "plan.toml"
+    if not path.is_file():
+        return None
+    plan = load_plan(path)
+    agent, perfect_stopping = method.label.split("+")[0], method.label.endswith("+perfect-stopping")
+    for entry in plan.entries:
+        if (entry.agent, entry.ablation, entry.perfect_stopping) == (agent, method.ablation, perfect_stopping) \
+                and task in entry.tasks:
+            run = run_folder(plan, entry, entry.seeds[0])
+            if trained(run):
+                return f"`runs/{run.name}` is trained; its {task} evaluation is not entered yet"
+            if is_started(run):
+                return f"`runs/{run.name}` is training; the training table says how far it got"
+            flag = f" --ablation {method.ablation or NO_ABLATION}" if any(e.ablation for e in plan.entries
+                                                                             if e.agent == agent) else ""
+            return f"`savibench reproduce --agent {agent} --task {task}{flag}` makes it"
+    return "not in the reproduction plan"
 
 
 def _caption(sources: Sources, task: str, methods: tuple[Method, ...], paper: PaperTable) -> list[str]:
@@ -196,7 +205,8 @@ def table2(sources: Sources) -> list[str]:
 
 
 def table3(sources: Sources) -> list[str]:
-    """Table 3: SAVi's ablations on unheard sounds (rows 'not yet' until their entries exist)."""
+    """Table 3: SAVi's ablations on unheard sounds (rows 'not yet' until their entries exist), then the oracle
+    descriptor on heard sounds, where the paper measured it."""
     prose = [f"{ablation}: {source}" for ablation, (_, source) in PAPER_DIFFERENCES.items()]
     return ["## Table 3: SAVi's ablations (unheard sounds)", "",
             "An ablation's entry is the agent `savi` with that variant (`savibench train --agent savi --ablation "
@@ -204,8 +214,9 @@ def table3(sources: Sources) -> list[str]:
             "(*paper:* lines) come from its text: " + "; ".join(prose) + ".", "",
             *navigation_table(sources, "unheard", TABLE3_METHODS, TABLE3_ABLATIONS),
             "### The true descriptor on heard sounds", "",
-            "The paper measured the oracle descriptor on heard sounds only (65 % SPL against SAVi's 24 %); the same "
-            "run, evaluated there:", "",
+            f"The paper measured the oracle descriptor on heard sounds only ({ORACLE_DESCRIPTOR_HEARD_SPL:.0f} % SPL "
+            f"against SAVi's {TABLE1_HEARD.rows[SAVI.paper][METRICS.index('spl')]:.0f} %); the same run, evaluated "
+            "there:", "",
             *navigation_table(sources, "heard", HEARD_ORACLE_METHODS, TABLE1_HEARD)]
 
 

@@ -7,18 +7,12 @@ from __future__ import annotations
 from collections import defaultdict
 from pathlib import Path
 
-from savibench.leaderboard import budget_text, entry_label, format_metric
+from savibench.leaderboard import budget_text, format_metric, results_label
 from savibench.report.navigation import markdown_table
 from savibench.report.sources import DEFAULT_ACOUSTICS, NAVIGATION_TASKS, Sources
 from savibench.sim.presets import GENERATOR_VERSION
 
 COLUMNS = ("Results file", "Agent", "Success", "SPL", "DTG (m)", "Budget", "Seeds", "Made on", "Notes")
-
-
-def _label(results: dict) -> str:
-    """As the boards name an entry: agent, '/VARIANT' (an ablation), '+perfect-stopping'."""
-    return entry_label({"agent": results["agent"]["name"], "variant": results["agent"].get("variant"),
-                        "perfect_stopping": results["perfect_stopping"]})
 
 
 def _row(sources: Sources, path: Path, results: dict) -> list[str]:
@@ -30,7 +24,7 @@ def _row(sources: Sources, path: Path, results: dict) -> list[str]:
     keys = [k for k in results["privileged_keys"] if not (results["perfect_stopping"] and k == "on_view_point")]
     if keys:
         notes.append("privileged: " + ", ".join(keys))
-    return [f"`{path.relative_to(sources.root).as_posix()}`", f"{_label(results)} {results['agent']['version']}",
+    return [f"`{path.relative_to(sources.root).as_posix()}`", f"{results_label(results)} {results['agent']['version']}",
             *(format_metric(m, results["aggregate"][m]) for m in ("success", "spl", "dtg")), budget_text(results),
             (f"train {seed}, " if seed is not None else "") + f"eval {results['seed']}",
             f"{results['preset']}, {simulator.get('generator_version') or 'not recorded'}, "
@@ -45,7 +39,7 @@ def _seeds(found: list[dict]) -> list[str]:
             continue
         seed = results["budget"].get("training_seed")
         homes = results["simulator"].get("generator_version") or "not recorded"
-        seeds[_label(results), results["task"], homes].add("not recorded" if seed is None else str(seed))
+        seeds[results_label(results), results["task"], homes].add("not recorded" if seed is None else str(seed))
     return [f"- {agent} on {task}, homes {homes}: training seed{'s' if len(s) > 1 else ''} {', '.join(sorted(s))}"
             for (agent, task, homes), s in sorted(seeds.items())]
 

@@ -78,26 +78,30 @@ def silence_section(sources: Sources) -> tuple[list[str], list[Figure]]:
 _HOMES = re.compile(r"-(g\d+)(a\d+)?(?:-|$)")
 
 
+def _versions_in_name(path: str | Path) -> tuple[str, str | None] | None:
+    """(homes, acoustics or None) that a run folder's name gives ('-g4a2-', '-g3-'), the last part that names them."""
+    found = [m for part in Path(path).parts if (m := _HOMES.search(part))]
+    return (found[-1].group(1), found[-1].group(2)) if found else None
+
+
 def homes_of(path: str | Path, record: dict | None = None) -> str:
     """The homes' generator a run or bench file ``record`` names (``simulator.generator_version``), else the one in
     its folder's name (``descriptor-category-g3-cpu-s0``, ``gan-unheard-cpu-g4a2-s0``; older files), else
     'not recorded'."""
-    recorded = (record or {}).get("simulator", {}).get("generator_version")
-    if recorded:
-        return recorded
-    found = [m.group(1) for part in Path(path).parts if (m := _HOMES.search(part))]
-    return found[-1] if found else "not recorded"
+    recorded = ((record or {}).get("simulator") or {}).get("generator_version")
+    named = _versions_in_name(path)
+    return recorded or (named[0] if named else "not recorded")
 
 
 def made_on(path: str | Path, record: dict | None = None) -> str:
-    """'homes g4, acoustics a2': the versions a run or bench file records, else those its folder's name gives; a
-    name without an acoustics version predates them (acoustics a1, as for entries without the field)."""
-    simulator = (record or {}).get("simulator") or {}
+    """'homes g4, acoustics a2': the versions a run or bench file records, else those its folder's name gives; homes
+    known without an acoustics version predate them (acoustics a1, as for entries without the field)."""
     homes = homes_of(path, record)
-    acoustics = simulator.get("acoustics_version")
+    acoustics = ((record or {}).get("simulator") or {}).get("acoustics_version")
     if acoustics is None:
-        named = [m.group(2) for part in Path(path).parts if (m := _HOMES.search(part))]
-        acoustics = (named[-1] or DEFAULT_ACOUSTICS) if named else "not recorded"
+        named = _versions_in_name(path)
+        acoustics = (named[1] if named and named[1] else
+                     DEFAULT_ACOUSTICS if homes != "not recorded" else "not recorded")
     return f"homes {homes}, acoustics {acoustics}"
 
 
@@ -212,7 +216,7 @@ def descriptor_section(sources: Sources) -> tuple[list[str], list[Figure]]:
 def _plot_descriptor(result: dict, out: Path) -> Path:
     from savibench.bench.descriptor import plot_descriptor
 
-    return plot_descriptor(result, out)
+    return plot_descriptor(result, out, made_on(result["location_checkpoint"], result))
 
 
 # --- per-goal x distractor matrix -------------------------------------------------------------

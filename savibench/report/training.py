@@ -104,7 +104,9 @@ def training_section(sources: Sources) -> tuple[list[str], list[Figure]]:
         return [*lines, "No training run on the current homes is committed under `runs/`.", ""], []
     runs = [run for run, _ in found]
     name = f"training_{simulator_tag()}.png"
-    title = f"Training runs on {current_versions()}: means over training episodes; validation Success"
+    presets = ", ".join(sorted({str(run_config(run).get("preset", "?")) for run in runs}))
+    title = (f"Training runs on {current_versions()}, {presets} preset (the name's -sN: training seed N): means over "
+             "training episodes; validation Success")
     figure = Figure(name, lambda out: plot_runs(runs, out, labels=[run.name for run in runs], title=title))
     lines += [f"Every committed training run of a learning agent on these homes (`runs/*-{simulator_tag()}-*`), "
               "from its `metrics.jsonl`: the first four panels are means over the training episodes that ended in "

@@ -46,7 +46,8 @@ from savibench.train.policy import (
 # torch's transformer encoder takes its nested-tensor fast path when acting with a padding mask and warns, once
 # per process, that nested tensors are a prototype: noise on every eval. Only the message is silenced; the path
 # (and so every action) stays as it was.
-warnings.filterwarnings("ignore", message="The PyTorch API of nested tensors is in prototype stage")
+warnings.filterwarnings("ignore", message="The PyTorch API of nested tensors is in prototype stage",
+                        category=UserWarning, module=r"torch\.nn\.modules\.transformer")
 
 POSE_SIZE = 4  # forward, rightward, heading, step
 RELATIVE_POSE_SIZE = 5  # x, y, cos, sin, exp(-t)
