@@ -216,7 +216,7 @@ def _full_model(entries: tuple[PlanEntry, ...], entry: PlanEntry, where: str) ->
                          f"{entry.train_task!r} without an ablation, with seeds {list(entry.seeds)}.")
 
 
-def is_started(run: Path) -> bool:
+def _started(run: Path) -> bool:
     """Whether a trainer has left a checkpoint in ``run``, or in stage 1 of a two-stage run."""
     from savibench.train import CHECKPOINT_NAME
     from savibench.train.stages import STAGE_ONE_DIR
@@ -273,7 +273,7 @@ def _stage_time_left(folder, config: dict) -> str:
 
 
 def _train_step(plan: Plan, entry: PlanEntry, seed: int, run: Path) -> Step | None:
-    resume = ("--resume",) if is_started(run) else ()
+    resume = ("--resume",) if _started(run) else ()
     if entry.train is not None:  # savibench's trainers all take --resume for a run folder they started
         return Step("train", (*(part.format(run=run, seed=seed) for part in entry.train), *resume), run)
     if not _learns(entry.agent):

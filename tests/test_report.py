@@ -200,7 +200,6 @@ def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp
                                     '[[entry]]\nagent = "savi"\ntrain_task = "distractor"\ntasks = ["distractor"]\n'
                                     '[[entry]]\nagent = "savi"\nablation = "c-only"\nshares_stage_one = true\n'
                                     'tasks = ["unheard"]\n')
-    (root / "runs" / f"savi-unheard-cpu-{tag}-s0" / "stage-1" / "checkpoint.pt").write_bytes(b"")
     run(f"gan-unheard-cpu-{tag}-s0", {"agent": "gan", "epochs": 3}, [{"kind": "train", "epoch": 1}])  # offline
     write_report(root)
     markdown = (root / "REPORT.md").read_text()

@@ -144,7 +144,8 @@ def method_rows(sources: Sources, task: str, method: Method, paper: PaperTable) 
 def _why_not_yet(sources: Sources, task: str, method: Method) -> str | None:
     """Where a method without an entry on ``task`` stands in the reproduction plan beside the boards
     (``plan.toml``): its run trained or training, or the command that makes the entry; None without a plan."""
-    from savibench.reproduce import NO_ABLATION, is_started, load_plan, run_folder, trained
+    from savibench.reproduce import NO_ABLATION, load_plan, run_folder, trained
+    from savibench.train.stages import stage_folders
 
     path = sources.root / "plan.toml"
     if not path.is_file():
@@ -157,7 +158,7 @@ def _why_not_yet(sources: Sources, task: str, method: Method) -> str | None:
             run = run_folder(plan, entry, entry.seeds[0])
             if trained(run):
                 return f"`runs/{run.name}` is trained; its {task} evaluation is not entered yet"
-            if is_started(run):
+            if any(folder.records() for folder in stage_folders(run)):  # committed metrics, not checkpoints
                 return f"`runs/{run.name}` is training; the training table says how far it got"
             flag = f" --ablation {method.ablation or NO_ABLATION}" if any(e.ablation for e in plan.entries
                                                                              if e.agent == agent) else ""
