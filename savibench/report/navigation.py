@@ -144,13 +144,12 @@ def method_rows(sources: Sources, task: str, method: Method, paper: PaperTable) 
 def _why_not_yet(sources: Sources, task: str, method: Method) -> str | None:
     """Where a method without an entry on ``task`` stands in the reproduction plan beside the boards
     (``plan.toml``): its run trained or training, or the command that makes the entry; None without a plan."""
-    from savibench.reproduce import NO_ABLATION, load_plan, run_folder, trained
+    from savibench.reproduce import NO_ABLATION, run_folder, trained
     from savibench.train.stages import stage_folders
 
-    path = sources.root / "plan.toml"
-    if not path.is_file():
+    plan = sources.plan
+    if plan is None:
         return None
-    plan = load_plan(path)
     agent, perfect_stopping = method.label.split("+")[0], method.label.endswith("+perfect-stopping")
     for entry in plan.entries:
         if (entry.agent, entry.ablation, entry.perfect_stopping) == (agent, method.ablation, perfect_stopping) \

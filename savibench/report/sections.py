@@ -129,15 +129,14 @@ def _offline_row(sources: Sources, run: Path, config: dict) -> list[str] | None:
             against]
 
 
-OFFLINE_OBJECTIVES = ("location", "location-with-category", "category")
-"""The descriptor modules ``savibench data train`` trains (location-with-category: the distractor task's)."""
-
-
 def _offline_runs(sources: Sources) -> list[tuple[Path, dict]]:
+    """The runs of ``savibench data train`` (a descriptor module's objective) under ``runs/``, with their run.json."""
+    from savibench.train.supervised import OBJECTIVES
+
     runs = []
     for path in sorted(sources.runs().rglob("run.json")):
         config = json.loads(path.read_text())
-        if config.get("objective") in OFFLINE_OBJECTIVES:
+        if config.get("objective") in OBJECTIVES:
             runs.append((path.parent, config))
     return runs
 

@@ -10,6 +10,7 @@ are not the current ones): they were replayed on admission, and the report lists
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -86,6 +87,14 @@ class Sources:
             raise SavibenchError(f"leaderboard folder {self.root} does not exist; point --root at a checkout's "
                                  "leaderboards/.")
         self.boards = {task: load_board(task, self.root) for task in (*NAVIGATION_TASKS, "matrix")}
+
+    @functools.cached_property
+    def plan(self):  # -> savibench.reproduce.Plan | None (imported when first asked)
+        """The reproduction plan beside the boards (``plan.toml``), read and checked once; None where there is none."""
+        from savibench.reproduce import load_plan
+
+        path = self.root / "plan.toml"
+        return load_plan(path) if path.is_file() else None
 
     def entries(self, task: str) -> list[dict]:
         """The entries of ``task``'s board, in board order."""
