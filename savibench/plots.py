@@ -24,6 +24,7 @@ from savibench.errors import SavibenchError  # noqa: E402
 from savibench.figures import draw_scene_map, save_figure  # noqa: E402
 from savibench.leaderboard import budget_amount, replay_path, results_label, results_runtime  # noqa: E402
 from savibench.results import load_results  # noqa: E402
+from savibench.sim.acoustics import versions_text  # noqa: E402
 from savibench.sim.types import HEADING_VECTORS  # noqa: E402
 
 
@@ -62,8 +63,8 @@ def _made_on(runs: list[dict]) -> str:
         return "/".join(sorted({str(v) for v in values if v is not None})) or "?"
 
     return (f"{joined(r.get('preset') for r in runs)} preset, {joined(r.get('split') for r in runs)} split, "
-            f"homes {joined(s.get('generator_version') for s in simulators)}, "
-            f"acoustics {joined(s.get('acoustics_version') for s in simulators)}")
+            + versions_text(joined(s.get("generator_version") for s in simulators),
+                            joined(s.get("acoustics_version") for s in simulators)))
 
 
 def plot_silence(results_files: list[Path], out: Path) -> Path:
@@ -142,7 +143,8 @@ def plot_trajectory(results_file: Path, episode_id: str, out: Path, runtime: Tas
                label=f"goal: {episode.object_category} (object {episode.object_id})")
     _draw_start(ax, xy[0], poses[0][1])
     if len(poses) - 1 >= episode.duration:
-        ax.scatter(*xy[episode.duration], s=90, marker="v", color="tab:purple", edgecolors="black", zorder=9,
+        # Above the end marker and smaller, so that it shows where the agent stops where the sound did.
+        ax.scatter(*xy[episode.duration], s=55, marker="v", color="tab:purple", edgecolors="black", zorder=10,
                    label=f"sound stopped (step {episode.duration})")
     ended = "STOP" if record["actions"][-1] == 0 else "truncated"
     ax.scatter(*xy[-1], s=90, marker="X", color="tab:red", edgecolors="black", zorder=9, label=f"end ({ended})")

@@ -30,7 +30,7 @@ from savibench.envs.runtime import TaskRuntime
 from savibench.errors import SavibenchError
 from savibench.evaluate import run_episodes
 from savibench.goal_estimate import GoalEstimate
-from savibench.sim.acoustics import simulator_versions
+from savibench.sim.acoustics import simulator_versions, versions_text
 from savibench.train.supervised import load_supervised_checkpoint, load_trained_module
 
 TRUTH = ("goal_vector", "category", "geodesic_distance", "sound_on")
@@ -147,8 +147,8 @@ def plot_descriptor(result: dict, out: Path, made_on: str | None = None) -> Path
     left.legend()
     right.legend()
     simulator = result.get("simulator") or {}
-    made_on = made_on or (f"homes {simulator.get('generator_version', 'not recorded')}, acoustics "
-                          f"{simulator.get('acoustics_version', 'not recorded')}")
+    made_on = made_on or versions_text(simulator.get("generator_version", "not recorded"),
+                                       simulator.get("acoustics_version", "not recorded"))
     figure.suptitle(f"goal descriptor on {result['task']} {result['split']}, {result['episodes']} episodes walked by "
                     f"{result['walker']} ({made_on})\nlocation predictor {_run_name(result['location_checkpoint'])}, "
                     f"category predictor {_run_name(result['category_checkpoint'])}", fontsize=10)

@@ -27,8 +27,9 @@ from savibench.report.claims import claims_section
 from savibench.report.navigation import older_entries, other_entries, table1, table2, table3
 from savibench.report.runs import runs_section
 from savibench.report.sections import Figure, descriptor_section, matrix_section, silence_section
-from savibench.report.sources import Sources, current_versions
+from savibench.report.sources import Sources
 from savibench.report.training import training_section
+from savibench.sim.acoustics import versions_text
 from savibench.sim.cache import atomic_write_bytes
 
 REPORT_NAME = "REPORT.md"
@@ -50,7 +51,7 @@ def _intro(sources: Sources) -> list[str]:
             f"{FINDINGS_NAME}; edit it there and re-run `savibench report`. -->", "",
             "The paper's tables and figures (Chen, Al-Halah and Grauman, *Semantic Audio-Visual Navigation*, CVPR "
             "2021) remade from the committed leaderboards (`TASK.json`, the `results/` files behind their entries) "
-            f"and runs (`runs/`), with the paper's numbers beside ours. This simulator builds {current_versions()}. "
+            f"and runs (`runs/`), with the paper's numbers beside ours. This simulator builds {versions_text()}. "
             "The paper's numbers come from SoundSpaces' Matterport3D scans and 300M training steps per agent: what "
             "can be reproduced here are its findings (orderings, gaps, ablation directions), checked below as paired "
             "differences, not its absolute numbers. `savibench report` writes this page only if every results file "

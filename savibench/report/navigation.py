@@ -23,7 +23,7 @@ from savibench.paper import (
     PaperTable,
 )
 from savibench.report.sources import NAVIGATION_TASKS, Sources, acoustics_of, homes_of, is_current
-from savibench.sim.acoustics import ACOUSTICS_VERSION
+from savibench.sim.acoustics import ACOUSTICS_VERSION, versions_text
 from savibench.sim.presets import GENERATOR_VERSION
 
 
@@ -171,7 +171,7 @@ def _caption(sources: Sources, task: str, methods: tuple[Method, ...], paper: Pa
     presets = sorted({sources.results(e)["preset"] for e in entries})
     acoustics = sorted({acoustics_of(e) for e in entries})
     ours = (f"{', '.join(map(str, episodes))} test episodes of task `{task}` (`tasks/{task}.toml`), "
-            f"{', '.join(presets)} preset, homes {GENERATOR_VERSION}, acoustics {', '.join(acoustics)}" if entries
+            f"{', '.join(presets)} preset, {versions_text(GENERATOR_VERSION, ', '.join(acoustics))}" if entries
             else f"no entry of task `{task}` on homes {GENERATOR_VERSION} yet")
     return [f"Ours: {ours}. Success, SPL, SNA and SWS in %, DTG in metres: mean [95 % interval, bootstrap clustered "
             "by scene]. Budget: env steps of training (both stages for two-stage agents) or offline pairs, as the "

@@ -19,6 +19,7 @@ from savibench.leaderboard import entry_label
 from savibench.paper import DESCRIPTOR_ACCURACY, DISTRACTOR_MATRIX
 from savibench.report.navigation import METHODS, markdown_table
 from savibench.report.sources import DEFAULT_ACOUSTICS, NAVIGATION_TASKS, Sources, is_current
+from savibench.sim.acoustics import versions_text
 from savibench.sim.presets import GENERATOR_VERSION
 
 
@@ -102,7 +103,7 @@ def made_on(path: str | Path, record: dict | None = None) -> str:
         named = _versions_in_name(path)
         acoustics = (named[1] if named and named[1] else
                      DEFAULT_ACOUSTICS if homes != "not recorded" else "not recorded")
-    return f"homes {homes}, acoustics {acoustics}"
+    return versions_text(homes, acoustics)
 
 
 def _best_epoch(metrics_file: Path) -> dict | None:

@@ -19,7 +19,6 @@ from pathlib import Path
 from savibench.errors import SavibenchError
 from savibench.leaderboard import entry_label, load_board, replay
 from savibench.results import load_results
-from savibench.sim.acoustics import ACOUSTICS_VERSION
 from savibench.sim.cache import atomic_write_bytes, cache_dir
 from savibench.sim.presets import GENERATOR_VERSION
 
@@ -141,6 +140,3 @@ class Sources:
         return self.root / "runs"
 
 
-def current_versions() -> str:
-    """'homes g3, acoustics a1': what this simulator builds."""
-    return f"homes {GENERATOR_VERSION}, acoustics {ACOUSTICS_VERSION}"

@@ -13,7 +13,8 @@ from pathlib import Path
 
 from savibench.report.navigation import markdown_table
 from savibench.report.sections import Figure
-from savibench.report.sources import Sources, current_versions
+from savibench.report.sources import Sources
+from savibench.sim.acoustics import versions_text
 
 COLUMNS = ("Run", "Agent", "Task", "Env steps trained", "Validation Success (last)", "Wall time")
 
@@ -98,14 +99,14 @@ def training_section(sources: Sources) -> tuple[list[str], list[Figure]]:
     from savibench.reproduce import simulator_tag
     from savibench.train.curves import plot_runs
 
-    lines = [f"## Training curves on the current homes ({current_versions()})", ""]
+    lines = [f"## Training curves on the current homes ({versions_text()})", ""]
     found = [(run, metrics) for run in training_runs(sources) if (metrics := _metrics(run)) is not None]
     if not found:
         return [*lines, "No training run on the current homes is committed under `runs/`.", ""], []
     runs = [run for run, _ in found]
     name = f"training_{simulator_tag()}.png"
     presets = ", ".join(sorted({str(run_config(run).get("preset", "?")) for run in runs}))
-    title = (f"Training runs on {current_versions()}, {presets} preset (the name's -sN: training seed N): means over "
+    title = (f"Training runs on {versions_text()}, {presets} preset (the name's -sN: training seed N): means over "
              "training episodes; validation Success")
     figure = Figure(name, lambda out: plot_runs(runs, out, labels=[run.name for run in runs], title=title))
     lines += [f"Every committed training run of a learning agent on these homes (`runs/*-{simulator_tag()}-*`), "
@@ -113,6 +114,6 @@ def training_section(sources: Sources) -> tuple[list[str], list[Figure]]:
               "each update (trailing over a twentieth of the run), the last the validation Success the trainer "
               "measured every 50 updates on 50 val episodes. A two-stage run reads as one curve over both stages. "
               "Runs still training show how far they are; wall times were mostly taken on 2 shared cores, beside "
-              "other runs.", "", f"![training curves on {current_versions()}](figures/{name})", "",
+              "other runs.", "", f"![training curves on {versions_text()}](figures/{name})", "",
               *markdown_table(COLUMNS, [_row(run, train, val) for run, (train, val, _) in found]), ""]
     return lines, [figure]

@@ -94,6 +94,12 @@ def simulator_versions() -> dict[str, str]:
     return {"generator_version": GENERATOR_VERSION, "acoustics_version": ACOUSTICS_VERSION}
 
 
+def versions_text(homes: str = GENERATOR_VERSION, acoustics: str = ACOUSTICS_VERSION) -> str:
+    """'homes g4, acoustics a2': how results, figures and the report name what something was made on (by default
+    what this simulator builds)."""
+    return f"homes {homes}, acoustics {acoustics}"
+
+
 # 1 s: the longest mid-band Eyring T60 of generated rooms (tiled kitchens, bathrooms) is about 1.4 s, and T20 needs
 # the decay down to -25 dB (0.42 T60) while truncating the Schroeder integral still costs nothing
 # there; test rooms up to T60 = 1.7 s keep the bias below 5%.
