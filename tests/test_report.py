@@ -242,3 +242,26 @@ def test_a_claims_bound_that_rounds_to_zero_keeps_its_sign_and_digits():
 
     assert points(0.026) == "+2.6" and points(-0.0004) == "-0.04" and points(0.00004) == "+0.004"
     assert points(0.0) == "0.0"
+
+
+def _seed_results(seed: int | None, success: float, steps: int = 2_000_000, episodes: int = 1000) -> dict:
+    summary = {"mean": success, "ci_low": success, "ci_high": success}
+    return {"agent": {"name": "savi", "version": "1.0"}, "task": "unheard", "preset": "cpu", "perfect_stopping": False,
+            "simulator": {"generator_version": "g4", "acoustics_version": "a2"}, "episodes": [{}] * episodes,
+            "budget": {"training_steps": steps, "training_seed": seed},
+            "aggregate": {"success": summary, "spl": {**summary, "mean": success / 2}}}
+
+
+def test_seeds_of_one_budget_are_shown_each_and_as_mean_and_spread_over_seeds():
+    from savibench.report.runs import _seed_table
+
+    found = [_seed_results(0, 0.1), _seed_results(1, 0.2), _seed_results(2, 0.3),
+             _seed_results(0, 0.9),  # a second file of seed 0 (e.g. the run's copy of the entry): the first counts
+             _seed_results(3, 0.5, steps=1_000_000),  # another budget: a group of one seed, not shown
+             _seed_results(4, 0.5, episodes=10),  # other test episodes: not pooled with the 1000-episode seeds
+             _seed_results(None, 0.5)]  # no recorded seed
+    lines = _seed_table(found)
+    rows = [line for line in lines if line.startswith("| savi |")]
+    assert rows == ["| savi | unheard | cpu, g4, a2 | 2.00M steps | 0, 1, 2 | 10.0 / 20.0 / 30.0 | 20.0 (sd 10.0) "
+                    "| 5.0 / 10.0 / 15.0 | 10.0 (sd 5.0) |"]
+    assert _seed_table(found[:1] + found[4:]) == []  # no agent with two seeds of one budget: no table

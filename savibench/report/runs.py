@@ -7,7 +7,9 @@ from __future__ import annotations
 from collections import defaultdict
 from pathlib import Path
 
-from savibench.leaderboard import budget_text, format_metric, results_label
+import numpy as np
+
+from savibench.leaderboard import budget_amount, budget_text, format_metric, results_label
 from savibench.report.navigation import markdown_table
 from savibench.report.sources import DEFAULT_ACOUSTICS, NAVIGATION_TASKS, Sources
 from savibench.sim.presets import GENERATOR_VERSION
@@ -44,6 +46,43 @@ def _seeds(found: list[dict]) -> list[str]:
             for (agent, task, homes), s in sorted(seeds.items())]
 
 
+SEED_COLUMNS = ("Agent", "Task", "Made on", "Budget", "Training seeds", "Success per seed", "Success over seeds",
+                "SPL per seed", "SPL over seeds")
+
+
+def _seed_table(found: list[dict]) -> list[str]:
+    """Per (agent, task, preset, homes, acoustics, budget, episodes) trained with two or more seeds: each seed's
+    Success and SPL and their mean and standard deviation over the seeds (one results file a seed, the first
+    found)."""
+    groups: dict[tuple, dict[int, dict]] = defaultdict(dict)
+    for results in found:
+        seed = results["budget"].get("training_seed")
+        if results.get("ablated_observations") or seed is None:
+            continue
+        simulator = results["simulator"]
+        key = (results_label(results), results["task"], results["preset"],
+               simulator.get("generator_version") or "not recorded",
+               simulator.get("acoustics_version") or DEFAULT_ACOUSTICS, budget_amount(results["budget"]),
+               len(results["episodes"]))
+        groups[key].setdefault(seed, results)
+    rows = []
+    for (label, task, preset, homes, acoustics, amount, _), by_seed in sorted(groups.items()):
+        if len(by_seed) < 2:
+            continue
+        seeds = sorted(by_seed)
+        cells = []
+        for metric in ("success", "spl"):
+            values = 100.0 * np.array([by_seed[seed]["aggregate"][metric]["mean"] for seed in seeds])
+            cells += [" / ".join(f"{v:.1f}" for v in values), f"{values.mean():.1f} (sd {values.std(ddof=1):.1f})"]
+        rows.append([label, task, f"{preset}, {homes}, {acoustics}", amount, ", ".join(map(str, seeds)), *cells])
+    if not rows:
+        return []
+    return ["Agents trained with several seeds on the same budget (entries and runs together): each seed's "
+            "Success and SPL (%) on the same test episodes, and their mean with the standard deviation over the "
+            "seeds (between-seed spread; each seed's own 95 % interval is in its row above or on the board).", "",
+            *markdown_table(SEED_COLUMNS, rows), ""]
+
+
 def runs_section(sources: Sources) -> list[str]:
     """The table of every committed run's results files, by task, and which training seeds they cover."""
     paths = sorted(p for p in sources.runs().rglob("results*.json")) if sources.runs().is_dir() else []
@@ -62,5 +101,6 @@ def runs_section(sources: Sources) -> list[str]:
         rows = [_row(sources, path, results) for path, results in found
                 if (results["simulator"].get("generator_version") == GENERATOR_VERSION) == current]
         lines += [f"### {title}", "", *(markdown_table(COLUMNS, rows) if rows else ["None."]), ""]
-    return [*lines, "Training seeds with a results file (entries and runs together):", "",
-            *_seeds(entries + [results for _, results in found]), ""]
+    every = entries + [results for _, results in found]
+    return [*lines, *_seed_table(every), "Training seeds with a results file (entries and runs together):", "",
+            *_seeds(every), ""]
