@@ -260,16 +260,76 @@ def progress(step: Step) -> str | None:
 RATE_UPDATES = 20  # the updates a stage's recent rate is taken over
 
 
-def _stage_time_left(folder, config: dict) -> str:
-    """', ~2.3 h left in this stage at 118 env steps/s', from the stage's last updates (their steps and the
-    training wall clock the trainer records, which counts on over resumes); '' when there is no rate to go by."""
+def _stage_left(folder, config: dict) -> tuple[float, float] | None:
+    """(hours left in this stage, env steps/s) at the rate of the stage's last updates (their steps and the training
+    wall clock the trainer records, which counts on over resumes); None when there is no rate to go by."""
     records = [record for record in folder.records() if record.get("kind") == "train" and "wall_seconds" in record]
     recent = records[-RATE_UPDATES - 1:]
     if len(recent) < 2 or recent[-1]["wall_seconds"] <= recent[0]["wall_seconds"]:
-        return ""
+        return None
     rate = (recent[-1]["steps"] - recent[0]["steps"]) / (recent[-1]["wall_seconds"] - recent[0]["wall_seconds"])
     left = max(0, int(config["steps"]) - recent[-1]["steps"])
-    return f", ~{left / rate / 3600:.1f} h left in this stage at {rate:,.0f} env steps/s" if rate > 0 else ""
+    return (left / rate / 3600, rate) if rate > 0 else None
+
+
+def _stage_time_left(folder, config: dict) -> str:
+    """', ~2.3 h left in this stage at 118 env steps/s' (:func:`_stage_left`); '' when there is no rate to go by."""
+    left = _stage_left(folder, config)
+    return f", ~{left[0]:.1f} h left in this stage at {left[1]:,.0f} env steps/s" if left else ""
+
+
+def _wall_hours(folder) -> float:
+    """The training wall clock (hours) a stage's last update records (0 before one)."""
+    walls = [record["wall_seconds"] for record in folder.records()
+             if record.get("kind") == "train" and "wall_seconds" in record]
+    return walls[-1] / 3600 if walls else 0.0
+
+
+def _stage_times(plan: Plan) -> dict[str, tuple[list[float], list[float]]]:
+    """Per RL agent: the hours its finished runs of ``plan`` took in a first stage (0 for a one-stage run) and in
+    their final stage; a run that took its stage 1 from another counts for the final stage only."""
+    from savibench.train.stages import stage_folders
+
+    times: dict[str, tuple[list[float], list[float]]] = {}
+    for step in plan_steps(plan):
+        if step.kind != "train" or "--agent" not in step.argv or not trained(step.output):
+            continue
+        first, final = times.setdefault(step.argv[step.argv.index("--agent") + 1], ([], []))
+        folders = stage_folders(step.output)
+        final.append(_wall_hours(folders[-1]))
+        if "--stage-one-from" not in step.argv:
+            first.append(_wall_hours(folders[0]) if len(folders) == 2 else 0.0)
+    return times
+
+
+def training_hours_left(plan: Plan, steps: list[Step]) -> tuple[float, int]:
+    """About how many hours of training the unfinished RL train steps among ``steps`` have left, and how many
+    unfinished train steps have nothing to go by (an agent without a finished run, an offline trainer). A started
+    stage goes on at its recent rate; a stage not started takes the median of what the same agent's finished runs
+    of the plan took (their recorded wall clock, on whatever shared the machine with them)."""
+    import statistics
+
+    from savibench.train.stages import STAGE_ONE_DIR, stage_folders
+
+    times = _stage_times(plan)
+    hours, unknown_steps = 0.0, 0
+    for step in steps:
+        if step.kind != "train" or is_done(plan, step):
+            continue
+        agent = step.argv[step.argv.index("--agent") + 1] if "--agent" in step.argv else None
+        first, final = times.get(agent, ([], []))
+        folders = stage_folders(step.output)
+        in_stage_one = bool(folders) and folders[-1].path.name == STAGE_ONE_DIR
+        started = _stage_left(folders[-1], (folders[-1].header() or {}).get("config") or {}) if folders else None
+        if not folders:  # the stages it has yet to train, as the agent's finished runs took them
+            stages = [final] if "--stage-one-from" in step.argv else [first, final]
+        else:
+            stages = [final] if in_stage_one else []
+        if any(not stage for stage in stages) or (folders and started is None):
+            unknown_steps += 1
+            continue
+        hours += (started[0] if started else 0.0) + sum(statistics.median(stage) for stage in stages)
+    return hours, unknown_steps
 
 
 def _train_step(plan: Plan, entry: PlanEntry, seed: int, run: Path) -> Step | None:

@@ -10,7 +10,16 @@ from pathlib import Path
 import pytest
 
 from savibench.errors import SavibenchError
-from savibench.reproduce import PLAN_PATH, is_done, load_plan, plan_steps, progress, run_plan, simulator_tag
+from savibench.reproduce import (
+    PLAN_PATH,
+    is_done,
+    load_plan,
+    plan_steps,
+    progress,
+    run_plan,
+    simulator_tag,
+    training_hours_left,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -125,6 +134,24 @@ def test_a_started_train_step_says_how_long_its_stage_has_left_at_its_recent_rat
     assert progress(plan_steps(plan)[0]) == "30,000 env steps done, ~1.0 h left in this stage at 100 env steps/s"
     _write_run(train.output, {"steps": 390_000}, updates[:1])  # one update: no rate yet
     assert progress(plan_steps(plan)[0]) == "1,000 env steps done"
+
+
+def test_training_left_sums_started_stages_at_their_rate_and_the_rest_at_the_agents_finished_runs_pace(tmp_path):
+    plan = load_plan(write_plan(tmp_path, '[[entry]]\nagent = "savi"\ntasks = ["unheard"]\nseeds = [0, 1, 2]\n'
+                                          '[[entry]]\nagent = "chen"\ntasks = ["unheard"]\n'))
+    done, started, fresh, chen = [s.output for s in plan_steps(plan) if s.kind == "train"]
+    _write_run(done / "stage-1", {"steps": 1500}, [{"kind": "train", "steps": 1536, "wall_seconds": 3600.0}])  # 1 h
+    _write_run(done, {"steps": 1500}, [{"kind": "train", "steps": 1536, "wall_seconds": 7200.0}])  # then 2 h
+    _write_run(started / "stage-1", {"steps": 1500}, [{"kind": "train", "steps": 500, "wall_seconds": 100.0},
+                                                      {"kind": "train", "steps": 1000, "wall_seconds": 200.0}])
+    hours, unknown_steps = training_hours_left(plan, plan_steps(plan))
+    # seed 1: 500 steps of stage 1 at 5 steps/s, then a 2 h stage 2; seed 2: 1 h + 2 h; chen: nothing to go by
+    assert hours == pytest.approx(100 / 3600 + 2.0 + 3.0) and unknown_steps == 1
+    assert training_hours_left(plan, plan_steps(plan, agents=("chen",))) == (0.0, 1)
+    result = subprocess.run([sys.executable, "-m", "savibench", "reproduce", "--plan", str(tmp_path / "plan.toml"),
+                             "--dry-run"], capture_output=True, text=True, cwd=tmp_path)
+    assert "# training left: about 5 h summed over the unfinished runs" in " ".join(result.stdout.split())
+    assert "1 train step has no finished run of its agent to go by" in " ".join(result.stdout.split())
 
 
 def test_an_offline_training_step_is_done_once_its_epochs_are(tmp_path):

@@ -27,7 +27,7 @@ def reproduce_command(
 ) -> None:
     """Reproduce the leaderboards: every plan entry trained on one budget, evaluated and submitted. Stop it at
     any time; run it again and finished steps are skipped."""
-    from savibench.reproduce import is_done, load_plan, plan_steps, progress, run_plan
+    from savibench.reproduce import is_done, load_plan, plan_steps, progress, run_plan, training_hours_left
 
     loaded = load_plan(plan)
     steps = plan_steps(loaded, tuple(agent), tuple(task), tuple(seed), tuple(ablation))
@@ -39,6 +39,15 @@ def reproduce_command(
     console.print(f"{plan}: {len(steps)} steps ({sum(done)} done), {loaded.preset} preset, {loaded.budget:,} env "
                   "steps per learning agent", highlight=False)
     if dry_run:
+        hours, unknown_steps = training_hours_left(loaded, steps)
+        parts = [f"about {hours:.0f} h summed over the unfinished runs (at the pace of this plan's finished runs of "
+                 "the same agent, and the started stages' recent rate)"] if hours else []
+        plural = unknown_steps > 1
+        parts += [f"{unknown_steps} train step{'s have' if plural else ' has'} no finished run of "
+                  f"{'their' if plural else 'its'} agent to go by"] if unknown_steps else []
+        if parts:
+            console.print(f"# training left: {'; '.join(parts)}; evaluations not counted", highlight=False,
+                          soft_wrap=True)
         for step, finished in zip(steps, done, strict=True):
             partial = None if finished else progress(step)
             mark = "# done: " if finished else (f"# {partial}, resumes: " if partial else "")
