@@ -17,7 +17,8 @@ def reproduce_command(
     plan: Path = typer.Option(PLAN_PATH, "--plan", help="Plan file: the preset, the one env-step budget of every "
                               "learning agent, and one entry table per agent (see the repository's "
                               "leaderboards/plan.toml)."),
-    dry_run: bool = typer.Option(False, "--dry-run", help="Print the commands (and which are done) instead of "
+    dry_run: bool = typer.Option(False, "--dry-run", help="Print the commands (which are done, how far a started "
+                                 "run got, about how many hours of training are left) instead of "
                                  "running them."),
     agent: list[str] = typer.Option([], "--agent", help="Only this agent's entries (repeatable)."),
     task: list[str] = typer.Option([], "--task", help="Only evaluations on this task (repeatable)."),
