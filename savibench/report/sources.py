@@ -138,5 +138,3 @@ class Sources:
     def runs(self) -> Path:
         """The folder of committed training and diagnostic runs."""
         return self.root / "runs"
-
-
