@@ -278,13 +278,6 @@ def _stage_time_left(folder, config: dict) -> str:
     return f", ~{left[0]:.1f} h left in this stage at {left[1]:,.0f} env steps/s" if left else ""
 
 
-def _wall_hours(folder) -> float:
-    """The training wall clock (hours) a stage's last update records (0 before one)."""
-    walls = [record["wall_seconds"] for record in folder.records()
-             if record.get("kind") == "train" and "wall_seconds" in record]
-    return walls[-1] / 3600 if walls else 0.0
-
-
 def _stage_times(plan: Plan) -> dict[str, tuple[list[float], list[float]]]:
     """Per RL agent: the hours its finished runs of ``plan`` took in a first stage (0 for a one-stage run) and in
     their final stage; a run that took its stage 1 from another counts for the final stage only."""
@@ -296,9 +289,9 @@ def _stage_times(plan: Plan) -> dict[str, tuple[list[float], list[float]]]:
             continue
         first, final = times.setdefault(step.argv[step.argv.index("--agent") + 1], ([], []))
         folders = stage_folders(step.output)
-        final.append(_wall_hours(folders[-1]))
+        final.append(folders[-1].wall_seconds() / 3600)
         if "--stage-one-from" not in step.argv:
-            first.append(_wall_hours(folders[0]) if len(folders) == 2 else 0.0)
+            first.append(folders[0].wall_seconds() / 3600 if len(folders) == 2 else 0.0)
     return times
 
 

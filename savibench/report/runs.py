@@ -17,8 +17,14 @@ from savibench.sim.presets import GENERATOR_VERSION
 COLUMNS = ("Results file", "Agent", "Success", "SPL", "DTG (m)", "Budget", "Seeds", "Made on", "Notes")
 
 
-def _row(sources: Sources, path: Path, results: dict) -> list[str]:
+def _made_on_cell(results: dict) -> str:
+    """'cpu, g4, a2': the preset, homes and acoustics a results file was made on (acoustics a1 where unrecorded)."""
     simulator = results["simulator"]
+    return (f"{results['preset']}, {simulator.get('generator_version') or 'not recorded'}, "
+            f"{simulator.get('acoustics_version') or DEFAULT_ACOUSTICS}")
+
+
+def _row(sources: Sources, path: Path, results: dict) -> list[str]:
     seed = results["budget"].get("training_seed")
     notes = []
     if results.get("ablated_observations"):
@@ -28,9 +34,8 @@ def _row(sources: Sources, path: Path, results: dict) -> list[str]:
         notes.append("privileged: " + ", ".join(keys))
     return [f"`{path.relative_to(sources.root).as_posix()}`", f"{results_label(results)} {results['agent']['version']}",
             *(format_metric(m, results["aggregate"][m]) for m in ("success", "spl", "dtg")), budget_text(results),
-            (f"train {seed}, " if seed is not None else "") + f"eval {results['seed']}",
-            f"{results['preset']}, {simulator.get('generator_version') or 'not recorded'}, "
-            f"{simulator.get('acoustics_version') or DEFAULT_ACOUSTICS}", "; ".join(notes)]
+            (f"train {seed}, " if seed is not None else "") + f"eval {results['seed']}", _made_on_cell(results),
+            "; ".join(notes)]
 
 
 def _seeds(found: list[dict]) -> list[str]:
@@ -59,14 +64,11 @@ def _seed_table(found: list[dict]) -> list[str]:
         seed = results["budget"].get("training_seed")
         if results.get("ablated_observations") or seed is None:
             continue
-        simulator = results["simulator"]
-        key = (results_label(results), results["task"], results["preset"],
-               simulator.get("generator_version") or "not recorded",
-               simulator.get("acoustics_version") or DEFAULT_ACOUSTICS, budget_amount(results["budget"]),
+        key = (results_label(results), results["task"], _made_on_cell(results), budget_amount(results["budget"]),
                len(results["episodes"]))
         groups[key].setdefault(seed, results)
     rows = []
-    for (label, task, preset, homes, acoustics, amount, _), by_seed in sorted(groups.items()):
+    for (label, task, made_on, amount, _), by_seed in sorted(groups.items()):
         if len(by_seed) < 2:
             continue
         seeds = sorted(by_seed)
@@ -74,7 +76,7 @@ def _seed_table(found: list[dict]) -> list[str]:
         for metric in ("success", "spl"):
             values = 100.0 * np.array([by_seed[seed]["aggregate"][metric]["mean"] for seed in seeds])
             cells += [" / ".join(f"{v:.1f}" for v in values), f"{values.mean():.1f} (sd {values.std(ddof=1):.1f})"]
-        rows.append([label, task, f"{preset}, {homes}, {acoustics}", amount, ", ".join(map(str, seeds)), *cells])
+        rows.append([label, task, made_on, amount, ", ".join(map(str, seeds)), *cells])
     if not rows:
         return []
     return ["Agents trained with several seeds on the same budget (entries and runs together): each seed's "

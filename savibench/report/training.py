@@ -54,6 +54,8 @@ def _shared_stages(run: Path, stages: list[tuple[Path, dict]]) -> list[dict]:
 
 
 def _row(run: Path, train: list[dict], val: list[dict]) -> list[str]:
+    from savibench.train.run_dir import RunDirectory
+
     stages = _stage_configs(run)
     config = stages[-1][1]
     shared = _shared_stages(run, stages)
@@ -67,19 +69,11 @@ def _row(run: Path, train: list[dict], val: list[dict]) -> list[str]:
     last = val[-1] if val else None
     validation = (f"{last['val_success']:.1%} of {last['val_episodes']} at {last['steps']:,} steps" if last
                   else "not yet")
-    hours = sum(_last_wall(folder) for folder, _ in stages) / 3600
+    hours = sum(RunDirectory(folder).wall_seconds() for folder, _ in stages) / 3600
     shared_hours = sum(float(stage.get("wall_seconds", 0.0)) for stage in shared) / 3600
     wall = f"{hours + shared_hours:.1f} h" + (f" (of which stage 1, shared: {shared_hours:.1f} h)" if shared else "")
     agent = config.get("agent", "?") + (f" ({config['ablation']})" if config.get("ablation") else "")
     return [f"`runs/{run.name}`", agent, config.get("task", "?"), done, validation, wall]
-
-
-def _last_wall(folder: Path) -> float:
-    from savibench.train.run_dir import RunDirectory
-
-    walls = [record.get("wall_seconds", 0.0) for record in RunDirectory(folder).records()
-             if record.get("kind") == "train"]
-    return float(walls[-1]) if walls else 0.0
 
 
 def _metrics(run: Path) -> tuple[list[dict], list[dict], list[int]] | None:

@@ -83,6 +83,12 @@ class RunDirectory:
         steps = [record["steps"] for record in self.records() if record.get("kind") == "train"]
         return steps[-1] if steps else 0
 
+    def wall_seconds(self) -> float:
+        """The training wall clock (s) the last update in metrics.jsonl records, counted on over resumes (0 before
+        the first, or when it records none)."""
+        walls = [record.get("wall_seconds", 0.0) for record in self.records() if record.get("kind") == "train"]
+        return float(walls[-1]) if walls else 0.0
+
     def write_header(self, header: dict) -> None:
         """Write run.json."""
         atomic_write_bytes(self.path / RUN_FILE, json.dumps(header, indent=1).encode())
