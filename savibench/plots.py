@@ -24,7 +24,7 @@ from savibench.errors import SavibenchError  # noqa: E402
 from savibench.figures import draw_scene_map, save_figure  # noqa: E402
 from savibench.leaderboard import budget_amount, replay_path, results_label, results_runtime  # noqa: E402
 from savibench.results import load_results  # noqa: E402
-from savibench.sim.acoustics import versions_text  # noqa: E402
+from savibench.sim.acoustics import acoustics_recorded, versions_text  # noqa: E402
 from savibench.sim.types import HEADING_VECTORS  # noqa: E402
 
 
@@ -56,7 +56,8 @@ def _trained_on(budget: dict) -> str:
 
 
 def results_setup(runs: list[dict]) -> str:
-    """The preset, split, homes and acoustics of results files: 'cpu preset, test split, homes g4, acoustics a2'."""
+    """The preset, split, homes and acoustics of results files: 'cpu preset, test split, homes g4, acoustics a2'
+    ('?' for what none records, acoustics a1 where a file records none)."""
     simulators = [run.get("simulator") or {} for run in runs]
 
     def joined(values) -> str:
@@ -64,7 +65,7 @@ def results_setup(runs: list[dict]) -> str:
 
     return (f"{joined(r.get('preset') for r in runs)} preset, {joined(r.get('split') for r in runs)} split, "
             + versions_text(joined(s.get("generator_version") for s in simulators),
-                            joined(s.get("acoustics_version") for s in simulators)))
+                            joined(acoustics_recorded(s) for s in simulators)))
 
 
 def plot_silence(results_files: list[Path], out: Path) -> Path:

@@ -11,7 +11,8 @@ import numpy as np
 
 from savibench.leaderboard import budget_amount, budget_text, format_metric, results_label
 from savibench.report.navigation import markdown_table
-from savibench.report.sources import DEFAULT_ACOUSTICS, NAVIGATION_TASKS, Sources
+from savibench.report.sources import NAVIGATION_TASKS, Sources
+from savibench.sim.acoustics import acoustics_recorded
 from savibench.sim.presets import GENERATOR_VERSION
 
 COLUMNS = ("Results file", "Agent", "Success", "SPL", "DTG (m)", "Budget", "Seeds", "Made on", "Notes")
@@ -21,7 +22,7 @@ def _made_on_cell(results: dict) -> str:
     """'cpu, g4, a2': the preset, homes and acoustics a results file was made on (acoustics a1 where unrecorded)."""
     simulator = results["simulator"]
     return (f"{results['preset']}, {simulator.get('generator_version') or 'not recorded'}, "
-            f"{simulator.get('acoustics_version') or DEFAULT_ACOUSTICS}")
+            f"{acoustics_recorded(simulator)}")
 
 
 def _row(sources: Sources, path: Path, results: dict) -> list[str]:

@@ -18,8 +18,8 @@ import numpy as np
 from savibench.leaderboard import entry_label
 from savibench.paper import DESCRIPTOR_ACCURACY, DISTRACTOR_MATRIX
 from savibench.report.navigation import METHODS, markdown_table
-from savibench.report.sources import DEFAULT_ACOUSTICS, NAVIGATION_TASKS, Sources, entry_ablation, is_current
-from savibench.sim.acoustics import versions_text
+from savibench.report.sources import NAVIGATION_TASKS, Sources, entry_ablation, is_current
+from savibench.sim.acoustics import UNRECORDED_ACOUSTICS, versions_text
 from savibench.sim.presets import GENERATOR_VERSION
 
 
@@ -114,7 +114,7 @@ def made_on(path: str | Path, record: dict | None = None) -> str:
     if acoustics is None:
         named = _versions_in_name(path)
         acoustics = (named[1] if named and named[1] else
-                     DEFAULT_ACOUSTICS if homes != "not recorded" else "not recorded")
+                     UNRECORDED_ACOUSTICS if homes != "not recorded" else "not recorded")
     return versions_text(homes, acoustics)
 
 

@@ -19,12 +19,11 @@ from pathlib import Path
 from savibench.errors import SavibenchError
 from savibench.leaderboard import entry_label, load_board, replay
 from savibench.results import load_results
+from savibench.sim.acoustics import acoustics_recorded
 from savibench.sim.cache import atomic_write_bytes, cache_dir
 from savibench.sim.presets import GENERATOR_VERSION
 
 NAVIGATION_TASKS = ("heard", "unheard", "distractor")
-DEFAULT_ACOUSTICS = "a1"
-"""Acoustics version of an entry or results file that does not record one (every entry before it was added)."""
 
 
 def homes_of(entry: dict) -> str:
@@ -33,8 +32,8 @@ def homes_of(entry: dict) -> str:
 
 
 def acoustics_of(entry: dict) -> str:
-    """The acoustics version an entry was made with; entries from before the field existed used 'a1'."""
-    return entry.get("acoustics_version") or DEFAULT_ACOUSTICS
+    """The acoustics version an entry was made with (:func:`acoustics_recorded`)."""
+    return acoustics_recorded(entry)
 
 
 def entry_ablation(entry: dict) -> str | None:

@@ -94,6 +94,16 @@ def simulator_versions() -> dict[str, str]:
     return {"generator_version": GENERATOR_VERSION, "acoustics_version": ACOUSTICS_VERSION}
 
 
+UNRECORDED_ACOUSTICS = "a1"
+"""The acoustics of whatever records no acoustics version: everything made before the version was recorded."""
+
+
+def acoustics_recorded(record: dict) -> str:
+    """The acoustics version ``record`` names (a results file's ``simulator``, a run file's, a leaderboard entry):
+    its ``acoustics_version``, or :data:`UNRECORDED_ACOUSTICS` where it has none."""
+    return record.get("acoustics_version") or UNRECORDED_ACOUSTICS
+
+
 def versions_text(homes: str = GENERATOR_VERSION, acoustics: str = ACOUSTICS_VERSION) -> str:
     """'homes g4, acoustics a2': how results, figures and the report name what something was made on (by default
     what this simulator builds)."""
