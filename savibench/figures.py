@@ -18,33 +18,38 @@ from savibench.sim.types import DOOR, WIDE_OPENING, ZONE_BOUNDARY, doorway_kinds
 _ROOM_CMAP = plt.get_cmap("Pastel1", len(ROOM_TYPES))
 
 
-def save_figure(fig, out: Path, dpi: float | None = None) -> Path:
+def save_figure(fig, out: Path, dpi: float | None = None, labels: list | None = None) -> Path:
     """Lay ``fig`` out, write it to ``out`` (parent folders made; ``dpi`` None keeps the figure's) and
-    close it; the path."""
+    close it; the path. ``labels``: the object labels :func:`draw_scene_map` returned, moved apart once the
+    layout is final."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
+    if labels:
+        _separate_labels(labels)
     fig.savefig(out, dpi=dpi)
     plt.close(fig)
     return out
 
 
-def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True, ids: bool = False) -> None:
-    """Draw rooms (coloured by type), doorways and wide openings, navigation nodes/edges and objects onto ``ax``.
+def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True, ids: bool = False) -> list:
+    """Draw rooms (coloured by type), doorways and wide openings, navigation nodes/edges and objects onto ``ax``;
+    returns the labels, for :func:`save_figure` to move object labels off each other and off the rooms' names.
 
     Doorways are white gaps in the walls; wide openings white gaps with a green dashed line; zone boundaries
     (no wall between two zones of one open area) a thin dotted grey line. With ``ids``
     each object is labelled ``#id category`` (the id ``sounds listen --object`` and episodes use).
     """
+    texts = []  # (label, half its object's height in metres; None for a room's label, which stays put)
     for room in scene.rooms:
         x0, y0, x1, y1 = room.bounds
         ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=_ROOM_CMAP(ROOM_TYPES.index(room.type)),
                                edgecolor="black", linewidth=1.6))
         if labels:
             # Above the furniture (which may stand in the room's corner), on a faint backing so it stays legible.
-            ax.text(x0 + 0.15, y1 - 0.15, room.type.replace("_", " "), fontsize=6, va="top", ha="left",
+            texts.append((ax.text(x0 + 0.15, y1 - 0.15, room.type.replace("_", " "), fontsize=6, va="top", ha="left",
                     color="dimgray", style="italic", zorder=5,
-                    bbox={"facecolor": "white", "alpha": 0.6, "edgecolor": "none", "pad": 0.6})
+                    bbox={"facecolor": "white", "alpha": 0.6, "edgecolor": "none", "pad": 0.6}), None))
     for door in scene.doorways:
         (ax_, ay), (bx, by) = door.endpoints
         ax.plot([ax_, bx], [ay, by], color="white", linewidth=2.4, solid_capstyle="butt")
@@ -68,8 +73,8 @@ def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True, id
                                alpha=0.8, zorder=3))
         if labels or ids:
             name = obj.category.replace("_", " ")
-            ax.text((x0 + x1) / 2, (y0 + y1) / 2, f"#{obj.id} {name}" if ids else name, fontsize=4.5,
-                    ha="center", va="center", zorder=4)
+            texts.append((ax.text((x0 + x1) / 2, (y0 + y1) / 2, f"#{obj.id} {name}" if ids else name,
+                                  fontsize=4.5, ha="center", va="center", zorder=4), (y1 - y0) / 2))
     xmax = max(r.bounds[2] for r in scene.rooms)
     ymax = max(r.bounds[3] for r in scene.rooms)
     ax.set_xlim(-0.5, xmax + 0.5)
@@ -77,6 +82,32 @@ def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True, id
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
+    return texts
+
+
+def _separate_labels(texts: list) -> None:
+    """Move each object label that would overlap a room's name or an object label placed before it to just
+    above, then just below, its object; one that overlaps wherever it goes is drawn smaller at its object's
+    centre. ``texts`` are (label, half the object's height in metres, None for a room's name), in drawing order."""
+    ax = texts[0][0].axes
+    ax.figure.canvas.draw()  # the labels' extents need the final limits and layout
+    renderer = ax.figure.canvas.get_renderer()
+    to_metres = ax.transData.inverted()
+    placed = [text.get_window_extent(renderer) for text, half_height in texts if half_height is None]
+    for text, half_height in (item for item in texts if item[1] is not None):
+        x, y = text.get_position()
+        box = text.get_window_extent(renderer)
+        height = abs(to_metres.transform((0, box.height))[1] - to_metres.transform((0, 0))[1])
+        for dy in (0.0, half_height + height / 2 + 0.05, -(half_height + height / 2 + 0.05)):
+            text.set_position((x, y + dy))
+            box = text.get_window_extent(renderer)
+            if not any(box.overlaps(other) for other in placed):
+                break
+        else:
+            text.set_position((x, y))
+            text.set_fontsize(3.5)
+            box = text.get_window_extent(renderer)
+        placed.append(box)
 
 
 def save_scene_map(scene: Scene, path: Path, ids: bool = False) -> Path:
@@ -84,13 +115,13 @@ def save_scene_map(scene: Scene, path: Path, ids: bool = False) -> Path:
     xmax = max(r.bounds[2] for r in scene.rooms)
     ymax = max(r.bounds[3] for r in scene.rooms)
     fig, ax = plt.subplots(figsize=(max(6, xmax * 0.45), max(4, ymax * 0.45)), dpi=150)
-    draw_scene_map(scene, ax, ids=ids)
+    labels = draw_scene_map(scene, ax, ids=ids)
     kinds = doorway_kinds(scene.doorways)
     ax.set_title(f"{scene.scene_id}: {len(scene.rooms)} rooms and zones, {kinds[DOOR]} doors, "
                  f"{kinds[WIDE_OPENING]} wide openings (green dashes), {kinds[ZONE_BOUNDARY]} zone boundaries (grey "
                  f"dots), {len(scene.objects)} "
                  f"objects, {scene.num_nodes} nodes", fontsize=8)
-    return save_figure(fig, path)
+    return save_figure(fig, path, labels=labels)
 
 
 def save_view_strip(scene: Scene, node: int, path: Path) -> Path:

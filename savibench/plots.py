@@ -131,7 +131,7 @@ def plot_trajectory(results_file: Path, episode_id: str, out: Path, runtime: Tas
     width = max(r.bounds[2] for r in scene.rooms)
     height = max(r.bounds[3] for r in scene.rooms)
     fig, ax = plt.subplots(figsize=(max(7.0, width * 0.45 + 3), max(4.5, height * 0.45)), dpi=150)
-    draw_scene_map(scene, ax, graph=False)
+    labels = draw_scene_map(scene, ax, graph=False)
     steps = LineCollection(np.stack([xy[:-1], xy[1:]], axis=1), cmap="viridis", linewidths=2.0, zorder=6,
                            label=f"path ({len(poses) - 1} actions)")
     steps.set_array(np.arange(len(poses) - 1))
@@ -154,7 +154,7 @@ def plot_trajectory(results_file: Path, episode_id: str, out: Path, runtime: Tas
     ax.set_title(f"{results['agent']['name']} on {results['task']}, episode {episode_id}: {outcome}\n"
                  f"SPL {record['spl']:.2f}, DTG {record['dtg']:.1f} m, sound {episode.duration} steps (1 s each), "
                  f"n* {episode.num_action}; {results_setup([results])}", fontsize=9)
-    return save_figure(fig, out)
+    return save_figure(fig, out, labels=labels)
 
 
 def _draw_start(ax, start: np.ndarray, heading: int) -> None:
