@@ -158,5 +158,10 @@ def export_agent_weights(
         payload = export_weights(checkpoint, out)
     except OSError as exc:
         raise SavibenchError(f"cannot write {str(out)!r} ({exc.strerror or exc}); choose a writable --out.") from None
+    stages = [int(stage["steps"]) for stage in payload.get("stages") or []]
+    steps = f"{payload['steps']:,} env steps"
+    if stages:  # a later stage: its budget counts every stage, as evaluation records it
+        counts = " + ".join(f"{count:,}" for count in [*stages, payload["steps"]])
+        steps = f"{payload['steps'] + sum(stages):,} env steps over {len(stages) + 1} stages ({counts})"
     console.print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB): {payload['agent']} trained on "
-                  f"{payload['task']} ({payload['preset']} preset), {payload['steps']:,} steps")
+                  f"{payload['task']} ({payload['preset']} preset), {steps}")
