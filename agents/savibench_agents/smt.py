@@ -19,11 +19,15 @@ of the stage-2 checkpoint counts both stages. ``savibench train --agent smt --ou
 first half of ``--steps`` into ``OUT/stage-1``, stage 2 from its best checkpoint into ``OUT``
 (:mod:`savibench.train.stages`). On the distractor task the target's one-hot category (the ``category``
 observation) is appended to every memory element, as the paper does for every agent.
+
+``savibench eval --agent smt`` without ``--checkpoint`` loads the shipped ``weights/smt-unheard-cpu.pt`` (float16):
+2,002,944 env steps over both stages on the cpu preset, homes g4, acoustics a2, seed 0, the repository's
+``leaderboards/runs/smt-unheard-cpu-g4a2-s0``.
 """
 
 from __future__ import annotations
 
-from savibench.train.agent import LearnedAgent
+from savibench.train.agent import LearnedAgent, shipped_weights
 from savibench.train.scene_memory import STAGE_MEMORY, SceneMemoryPolicy, memory_sizes
 
 
@@ -35,7 +39,7 @@ class SMTAgent(LearnedAgent):
     observation_keys: tuple[str, ...] = ("rgb", "depth", "spectrogram", "pose")
     privileged_keys: tuple[str, ...] = ()
     optional_observation_keys: tuple[str, ...] = ("category",)
-    default_checkpoint = None
+    default_checkpoint = shipped_weights("savibench_agents", "smt-unheard-cpu.pt")
     stage_two_freeze = ("encoder.rgb", "encoder.depth", "encoder.audio", "encoder.action")
     stage_two_reinit = ("pose_encoder", "fusion", "transformer")
 
