@@ -77,7 +77,9 @@ def _row(run: Path, train: list[dict], val: list[dict]) -> list[str]:
         trained = sum(int(stage["steps"]) for stage in shared)
         note = (f"; stage 1 shared, counted at the {trained:,} steps of the checkpoint stage 2 started from"
                 if shared else "")
-        done += f" over both stages (in stage {count} of 2{note})"
+        final_stage, final_config = stages[-1]
+        finished = RunDirectory(final_stage).trained_steps() >= int(final_config["steps"])
+        done += f" over both stages ({'both done' if finished else f'in stage {count} of 2'}{note})"
     elif stages[0][0] != run:
         done += " in stage 1 of 2"
     last = val[-1] if val else None
