@@ -87,12 +87,14 @@ def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True, id
 
 def _separate_labels(texts: list) -> None:
     """Move each object label that would overlap a room's name or an object label placed before it to just
-    above, then just below, its object; one that overlaps wherever it goes is drawn smaller at its object's
-    centre. ``texts`` are (label, half the object's height in metres, None for a room's name), in drawing order."""
+    above, then just below, its object (inside the axes); one that overlaps wherever it goes is drawn smaller at
+    its object's centre. ``texts`` are (label, half the object's height in metres, None for a room's name), in
+    drawing order."""
     ax = texts[0][0].axes
     ax.figure.canvas.draw()  # the labels' extents need the final limits and layout
     renderer = ax.figure.canvas.get_renderer()
     to_metres = ax.transData.inverted()
+    frame = ax.get_window_extent(renderer)
     placed = [text.get_window_extent(renderer) for text, half_height in texts if half_height is None]
     for text, half_height in (item for item in texts if item[1] is not None):
         x, y = text.get_position()
@@ -101,7 +103,8 @@ def _separate_labels(texts: list) -> None:
         for dy in (0.0, half_height + height / 2 + 0.05, -(half_height + height / 2 + 0.05)):
             text.set_position((x, y + dy))
             box = text.get_window_extent(renderer)
-            if not any(box.overlaps(other) for other in placed):
+            inside = frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1
+            if inside and not any(box.overlaps(other) for other in placed):
                 break
         else:
             text.set_position((x, y))

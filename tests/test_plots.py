@@ -122,3 +122,31 @@ def test_an_ablations_curve_is_named_by_its_variant_in_the_legend():
     assert _agent_label(results, with_task=False) == "savi/oracle-descriptor 1.0: 12.6% of 1000"
     full = {**results, "agent": {"name": "savi", "version": "1.0"}}
     assert _agent_label(full, with_task=False) == "savi 1.0: 12.6% of 1000"
+
+
+def test_scene_map_labels_that_would_overlap_are_moved_apart(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from savibench.figures import save_figure
+
+    fig, ax = plt.subplots(figsize=(4, 4), dpi=100)
+    ax.set_xlim(0, 4)
+    ax.set_ylim(0, 4)
+    room = ax.text(0.1, 3.9, "living room", va="top", ha="left", fontsize=6)
+    labels = [(room, None)] + [(ax.text(2, 2, "chest of drawers", ha="center", va="center", fontsize=4.5), 0.4)
+                               for _ in range(4)] + [(ax.text(0.4, 3.85, "sofa", ha="center", va="center"), 0.3)]
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    save_figure(fig, tmp_path / "labels.png", labels=labels)
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    frame = ax.get_window_extent(renderer)
+    boxes = [text.get_window_extent(renderer) for text, _ in labels]
+    assert room.get_position() == (0.1, 3.9)  # a room's name stays put
+    heights = [text.get_position()[1] for text, _ in labels[1:4]]
+    assert heights[0] == 2 and heights[1] > 2 > heights[2]  # the first stays; the next go above, then below
+    full_size = [i for i, (text, _) in enumerate(labels) if text.get_fontsize() > 4]
+    for i in full_size:  # labels at full size overlap nothing; a label with no free place is drawn smaller
+        assert not any(boxes[i].overlaps(boxes[j]) for j in full_size if j != i)
+    assert labels[4][0].get_fontsize() < 4.5 and labels[4][0].get_position() == (2, 2)  # no place was free
+    sofa = boxes[-1]  # kept inside the axes: below its object, as above it is no room
+    assert frame.y0 <= sofa.y0 and sofa.y1 <= frame.y1 and labels[-1][0].get_position()[1] < 3.85
