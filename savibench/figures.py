@@ -47,9 +47,10 @@ def draw_scene_map(scene: Scene, ax, labels: bool = True, graph: bool = True, id
                                edgecolor="black", linewidth=1.6))
         if labels:
             # Above the furniture (which may stand in the room's corner), on a faint backing so it stays legible.
-            texts.append((ax.text(x0 + 0.15, y1 - 0.15, room.type.replace("_", " "), fontsize=6, va="top", ha="left",
-                    color="dimgray", style="italic", zorder=5,
-                    bbox={"facecolor": "white", "alpha": 0.6, "edgecolor": "none", "pad": 0.6}), None))
+            name = ax.text(x0 + 0.15, y1 - 0.15, room.type.replace("_", " "), fontsize=6, va="top", ha="left",
+                           color="dimgray", style="italic", zorder=5,
+                           bbox={"facecolor": "white", "alpha": 0.6, "edgecolor": "none", "pad": 0.6})
+            texts.append((name, None))
     for door in scene.doorways:
         (ax_, ay), (bx, by) = door.endpoints
         ax.plot([ax_, bx], [ay, by], color="white", linewidth=2.4, solid_capstyle="butt")
