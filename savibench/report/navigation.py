@@ -22,8 +22,8 @@ from savibench.paper import (
     TABLE3_ABLATIONS,
     PaperTable,
 )
-from savibench.report.sources import NAVIGATION_TASKS, Sources, acoustics_of, homes_of, is_current
-from savibench.sim.acoustics import ACOUSTICS_VERSION, versions_text
+from savibench.report.sources import NAVIGATION_TASKS, Sources, homes_of, is_current
+from savibench.sim.acoustics import ACOUSTICS_VERSION, acoustics_recorded, versions_text
 from savibench.sim.presets import GENERATOR_VERSION
 
 
@@ -95,8 +95,8 @@ def paper_row(table: PaperTable, name: str | None) -> list[str] | None:
 def notes(entry: dict) -> str:
     """Status plus what a reader must know: privileged inputs, acoustics other than the current ones."""
     flags = [entry["status"]]
-    if acoustics_of(entry) != ACOUSTICS_VERSION:
-        flags.append(f"acoustics {acoustics_of(entry)}, not {ACOUSTICS_VERSION}")
+    if acoustics_recorded(entry) != ACOUSTICS_VERSION:
+        flags.append(f"acoustics {acoustics_recorded(entry)}, not {ACOUSTICS_VERSION}")
     keys = [k for k in entry["privileged_keys"] if not (entry["perfect_stopping"] and k == "on_view_point")]
     if keys:
         flags.append("privileged: " + ", ".join(keys))
@@ -114,7 +114,7 @@ def entry_cells(sources: Sources, entry: dict) -> list[str]:
     results = sources.results(entry)
     return [f"{entry_label(entry)} {entry['agent_version']}",
             *(format_metric(m, results["aggregate"][m]) for m in METRICS), budget_text(entry),
-            seeds_text(entry, results), f"{results['preset']}, {homes_of(entry)}, {acoustics_of(entry)}",
+            seeds_text(entry, results), f"{results['preset']}, {homes_of(entry)}, {acoustics_recorded(entry)}",
             notes(entry)]
 
 
@@ -169,7 +169,7 @@ def _caption(sources: Sources, task: str, methods: tuple[Method, ...], paper: Pa
     entries = [e for m in methods if (e := current_entry(sources, task, m)) is not None]
     episodes = sorted({e["num_episodes"] for e in entries})
     presets = sorted({sources.results(e)["preset"] for e in entries})
-    acoustics = sorted({acoustics_of(e) for e in entries})
+    acoustics = sorted({acoustics_recorded(e) for e in entries})
     ours = (f"{', '.join(map(str, episodes))} test episodes of task `{task}` (`tasks/{task}.toml`), "
             f"{', '.join(presets)} preset, {versions_text(GENERATOR_VERSION, ', '.join(acoustics))}" if entries
             else f"no entry of task `{task}` on homes {GENERATOR_VERSION} yet")

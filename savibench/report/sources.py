@@ -19,7 +19,6 @@ from pathlib import Path
 from savibench.errors import SavibenchError
 from savibench.leaderboard import entry_label, load_board, replay
 from savibench.results import load_results
-from savibench.sim.acoustics import acoustics_recorded
 from savibench.sim.cache import atomic_write_bytes, cache_dir
 from savibench.sim.presets import GENERATOR_VERSION
 
@@ -29,11 +28,6 @@ NAVIGATION_TASKS = ("heard", "unheard", "distractor")
 def homes_of(entry: dict) -> str:
     """The homes' generator version an entry was made on ('not recorded' when absent)."""
     return entry.get("generator_version") or "not recorded"
-
-
-def acoustics_of(entry: dict) -> str:
-    """The acoustics version an entry was made with (:func:`acoustics_recorded`)."""
-    return acoustics_recorded(entry)
 
 
 def entry_ablation(entry: dict) -> str | None:
