@@ -146,7 +146,7 @@ def export_agent_weights(
     """Export a trained policy (or a goal descriptor network of `savibench data train`) for shipping: float16
     weights, no optimizer state (evaluates, cannot resume)."""
     from savibench.train import supervised
-    from savibench.train.checkpoint import export_weights, read_checkpoint_file
+    from savibench.train.checkpoint import export_weights, read_checkpoint_file, stage_steps
 
     _, raw = read_checkpoint_file(checkpoint, "savibench train")
     try:
@@ -158,10 +158,9 @@ def export_agent_weights(
         payload = export_weights(checkpoint, out)
     except OSError as exc:
         raise SavibenchError(f"cannot write {str(out)!r} ({exc.strerror or exc}); choose a writable --out.") from None
-    stages = [int(stage["steps"]) for stage in payload.get("stages") or []]
-    steps = f"{payload['steps']:,} env steps"
-    if stages:  # a later stage: its budget counts every stage, as evaluation records it
-        counts = " + ".join(f"{count:,}" for count in [*stages, payload["steps"]])
-        steps = f"{payload['steps'] + sum(stages):,} env steps over {len(stages) + 1} stages ({counts})"
+    counts = stage_steps(payload)  # a later stage's budget counts every stage, as evaluation records it
+    steps = f"{sum(counts):,} env steps"
+    if len(counts) > 1:
+        steps += f" over {len(counts)} stages ({' + '.join(f'{count:,}' for count in counts)})"
     console.print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB): {payload['agent']} trained on "
                   f"{payload['task']} ({payload['preset']} preset), {steps}")

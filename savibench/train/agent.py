@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from savibench.errors import SavibenchError
-from savibench.train.checkpoint import load_checkpoint
+from savibench.train.checkpoint import load_checkpoint, stage_steps
 from savibench.train.policy import (
     NO_PREVIOUS_ACTION,
     PREVIOUS_ACTION,
@@ -103,7 +103,8 @@ class LearnedAgent(ABC):
             raise SavibenchError(f"checkpoint {str(Path(checkpoint))!r} does not fit agent {self.name!r} "
                                  f"{self.version} ({first}); pass a checkpoint trained with this version.") from None
         stages = list(payload.get("stages") or [])
-        budget = {"training_steps": int(payload["steps"]) + sum(int(stage["steps"]) for stage in stages),
+        steps = stage_steps(payload)
+        budget = {"training_steps": sum(steps),
                   "training_task": payload.get("task"),
                   "training_preset": payload.get("preset"), "training_seed": config.get("seed"),
                   "training_wall_seconds": round(float(payload.get("wall_seconds", 0.0))
@@ -111,7 +112,7 @@ class LearnedAgent(ABC):
                   "training_workers": payload.get("world_size"),
                   "training_stop_warmup": int(config.get("stop_warmup") or 0)}
         if stages:  # a later stage: its budget counts every stage's env steps
-            budget["training_stage_steps"] = [int(stage["steps"]) for stage in stages] + [int(payload["steps"])]
+            budget["training_stage_steps"] = steps
             budget["training_frozen"] = list(config.get("freeze") or [])
         if config.get("ablation"):
             budget["training_ablation"] = config["ablation"]

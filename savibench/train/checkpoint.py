@@ -49,6 +49,12 @@ _EXPORTED_KEYS = ("format", "format_version", "agent", "agent_version", "task", 
                   "stages")
 
 
+def stage_steps(payload: dict) -> list[int]:
+    """Env steps of every stage a checkpoint's weights went through, the earlier stages first and its own last
+    (one item for a one-stage run): what a budget counts."""
+    return [int(stage["steps"]) for stage in payload.get("stages") or []] + [int(payload["steps"])]
+
+
 def export_weights(checkpoint: str | Path, out: str | Path) -> dict:
     """Write ``checkpoint``'s policy in float16 with its header to ``out`` (atomically); the written payload."""
     payload = load_checkpoint(checkpoint)
