@@ -16,6 +16,25 @@ from savibench.sim.semantics import ROOM_TYPES  # noqa: E402
 from savibench.sim.types import DOOR, WIDE_OPENING, ZONE_BOUNDARY, doorway_kinds  # noqa: E402
 
 _ROOM_CMAP = plt.get_cmap("Pastel1", len(ROOM_TYPES))
+# One colour per agent in every figure (curves of results files, training runs); an agent of a plugin takes one of
+# the spare colours, by a hash of its name.
+_AGENT_COLORS = {
+    "savi": "tab:blue", "smt": "tab:cyan", "chen": "tab:red", "avwan": "tab:orange", "gan": "tab:olive",
+    "objectgoal": "tab:purple", "random": "tab:gray", "oracle": "black", "planner-goal": "tab:green",
+    "planner-sounding": "#5254a3", "savi/oracle-descriptor": "tab:pink", "savi/c-only": "tab:brown",
+    "savi/l-only": "#393b79", "savi/no-aggregation": "#637939", "savi/off-policy": "#8c6d31",
+    "savi/random-category": "#843c39", "savi/gru": "#7b4173",
+}
+_SPARE_COLORS = ("#6b6ecf", "#b5cf6b", "#e7ba52", "#d6616b", "#ce6dbd", "#9c9ede", "#e7969c", "#8ca252")
+
+
+def agent_color(label: str) -> str:
+    """The colour of an agent (an entry label such as 'savi/c-only' or 'random+perfect-stopping') in every
+    figure: fixed for the reference agents and SAVi's ablations, stable by name for any other."""
+    import zlib
+
+    name = label.split("+")[0]
+    return _AGENT_COLORS.get(name) or _SPARE_COLORS[zlib.crc32(name.encode()) % len(_SPARE_COLORS)]
 
 
 def save_figure(fig, out: Path, dpi: float | None = None, labels: list | None = None) -> Path:

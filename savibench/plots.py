@@ -21,7 +21,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 
 from savibench.envs.runtime import TaskRuntime  # noqa: E402
 from savibench.errors import SavibenchError  # noqa: E402
-from savibench.figures import draw_scene_map, save_figure  # noqa: E402
+from savibench.figures import agent_color, draw_scene_map, save_figure  # noqa: E402
 from savibench.leaderboard import budget_amount, replay_path, results_label, results_runtime  # noqa: E402
 from savibench.results import load_results  # noqa: E402
 from savibench.sim.acoustics import acoustics_recorded, versions_text  # noqa: E402
@@ -75,7 +75,7 @@ def plot_silence(results_files: list[Path], out: Path) -> Path:
     runs = [load_results(path) for path in results_files]
     curves = [cumulative_success(results["episodes"]) for results in runs]
     tasks = sorted({results["task"] for results in runs})
-    right = max(float(x[-1]) for x, _ in curves) * 1.05
+    right = _right_edge(runs, curves)
     fig, ax = plt.subplots(figsize=(7, 4.5 + 0.16 * (len(runs) + 1)), dpi=150)
     labels = [_agent_label(results, with_task=len(tasks) > 1) for results in runs]
     for index, (x, y) in enumerate(curves):
@@ -83,7 +83,8 @@ def plot_silence(results_files: list[Path], out: Path) -> Path:
         label, style = labels[index], "-"
         if twin is not None:  # drawn dashed on top of its twin, which it would otherwise hide
             label, style = f"{label}; same curve as {results_label(runs[twin])}", (0, (4, 3))
-        ax.step(np.r_[0.0, x, right], np.r_[0.0, y, y[-1]] * 100, where="post", label=label, linestyle=style)
+        ax.step(np.r_[0.0, x, right], np.r_[0.0, y, y[-1]] * 100, where="post", label=label, linestyle=style,
+                color=agent_color(results_label(runs[index])))
     ax.axvline(1.0, color="black", linestyle=":", linewidth=1,
                label="x > 1: the sound ends before the shortest path arrives")  # in the legend: no text on curves
     ax.set_xlim(0, right)
@@ -96,6 +97,14 @@ def plot_silence(results_files: list[Path], out: Path) -> Path:
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.13), frameon=False)  # below: hides no curve
     ax.grid(alpha=0.3)
     return save_figure(fig, out)
+
+
+def _right_edge(runs: list[dict], curves: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    """The x axis's end: a little beyond the largest silence ratio of a success (every curve is flat after its
+    last), at least 2 and at most the largest ratio of all."""
+    successes = [float(r["silence_ratio"]) for results in runs for r in results["episodes"] if r["success"]]
+    largest = max(float(x[-1]) for x, _ in curves)
+    return min(largest, max(2.0, max(successes, default=0.0) * 1.15)) * 1.02
 
 
 def _first_equal_curve(earlier: list[tuple[np.ndarray, np.ndarray]], curve: tuple[np.ndarray, np.ndarray]

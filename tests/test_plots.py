@@ -66,6 +66,25 @@ def test_a_curve_equal_to_an_earlier_one_is_drawn_dashed_and_named_in_the_legend
     assert styles[:2] == ["-", "-"] and styles[2] == "--"
 
 
+def test_an_agent_has_one_colour_in_every_figure(tmp_path, results_files, monkeypatch):
+    import matplotlib.colors
+
+    import savibench.plots as plots
+    from savibench.figures import agent_color
+    from savibench.report.training import run_style
+
+    assert agent_color("random+perfect-stopping") == agent_color("random")  # the same agent, helped to stop
+    assert len({agent_color(name) for name in ("savi", "smt", "chen", "avwan", "gan", "objectgoal", "random",
+                                               "oracle", "savi/c-only", "savi/l-only", "savi/gru")}) == 11
+    assert agent_color("someones-plugin") == agent_color("someones-plugin")  # stable for agents it does not know
+    assert run_style({"agent": "savi", "ablation": "c-only", "task": "unheard"})["color"] == agent_color("savi/c-only")
+    figures = []
+    monkeypatch.setattr(plots, "save_figure", lambda fig, out: figures.append(fig) or out)
+    plots.plot_silence(results_files, tmp_path / "silence.png")  # the scripted agent, with and without PS
+    colours = [matplotlib.colors.to_hex(line.get_color()) for line in figures[0].axes[0].get_lines()[:2]]
+    assert colours == [matplotlib.colors.to_hex(agent_color("scripted"))] * 2
+
+
 def test_the_silence_plot_says_what_each_curve_was_trained_on_and_where_it_was_made():
     from savibench.plots import _trained_on, results_setup
 

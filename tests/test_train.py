@@ -483,15 +483,17 @@ def test_a_two_stage_runs_curve_continues_stage_one_over_the_whole_budget(tmp_pa
 
     run = tmp_path / "savi"
     write(run / "stage-1", [{"kind": "train", "update": 1, "steps": 10}, {"kind": "train", "update": 2, "steps": 20},
-                            {"kind": "val", "update": 2, "steps": 20, "val_success": 0.5}])
+                            {"kind": "val", "update": 2, "steps": 20, "val_success": 0.5},
+                            {"kind": "train", "update": 3, "steps": 30},
+                            {"kind": "val", "update": 3, "steps": 30, "val_success": 0.0}])
     train, val, boundaries = read_run_metrics(run)  # stage 2 not started: stage 1 alone
-    assert [r["steps"] for r in train] == [10, 20] and boundaries == []
+    assert [r["steps"] for r in train] == [10, 20, 30] and boundaries == []
     (run / "metrics.jsonl").write_text("")
     (run / "run.json").write_text(json.dumps({"stages": [{"steps": 20}], "config": {"steps": 20}}))
-    assert [r["steps"] for r in read_run_metrics(run)[0]] == [10, 20]  # stage 2 has no update yet
+    assert [r["steps"] for r in read_run_metrics(run)[0]] == [10, 20, 30]  # stage 2 has no update yet
     (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in (
         {"kind": "train", "update": 1, "steps": 5}, {"kind": "val", "update": 1, "steps": 5, "val_success": 0.25})))
-    train, val, boundaries = read_run_metrics(run)
+    train, val, boundaries = read_run_metrics(run)  # stage 2 began at stage 1's best (20), not its last update
     assert [r["steps"] for r in train] == [10, 20, 25] and [r["steps"] for r in val] == [20, 25]
     assert boundaries == [20] and val[-1]["val_success"] == 0.25
     single = tmp_path / "chen"

@@ -149,13 +149,13 @@ def plot_descriptor(result: dict, out: Path, made_on: str | None = None) -> Path
     ticks = [f"{tick}\nn={b['per_step']['steps']:,}" for tick, b in zip(ticks, bins, strict=True)]
     for axis in (left, right):
         axis.set_xticks(centres, ticks, fontsize=7)
-        axis.set_xlabel("geodesic distance to the goal (m); n = sounding steps in the bin (per-step curve)")
         axis.grid(alpha=0.3)
+    figure.supxlabel("geodesic distance to the goal (m); n = sounding steps in the bin (per-step curve)", fontsize=9)
     left.set(ylabel="location error (m)")
     right.set(ylabel="category accuracy (%)", ylim=(0, 104))
     left.set_ylim(bottom=0)
-    left.legend(fontsize=7, loc="upper left")
-    right.legend(fontsize=7, loc="lower left")
+    left.legend(fontsize=7, loc="best")  # where it covers the fewest points
+    right.legend(fontsize=7, loc="best")
     simulator = result.get("simulator") or {}
     made_on = made_on or versions_text(simulator.get("generator_version", "not recorded"),
                                        simulator.get("acoustics_version", "not recorded"))

@@ -190,7 +190,10 @@ def table1(sources: Sources) -> list[str]:
     """Table 1: heard and unheard sounds."""
     lines = ["## Table 1: heard and unheard sounds", "",
              "The paper's Random row is shown as printed, though its SPL (3.5) exceeds its Success (1.4), which SPL "
-             "cannot do (SPL counts successes only, each weighted by at most 1).", ""]
+             "cannot do (SPL counts successes only, each weighted by at most 1).", "",
+             "The two tasks share their episodes (homes, starts, goals, sound durations) and differ only in the "
+             "goal's sound (`sound_split` of `tasks/*.toml`), so agents that do not listen (Oracle, Random, "
+             "ObjectGoal RL) have the same row in both.", ""]
     for task in ("heard", "unheard"):
         lines += [f"### {task.capitalize()} sounds", "", *navigation_table(sources, task, METHODS, PAPER_TABLES[task])]
     return lines

@@ -216,8 +216,11 @@ def descriptor_section(sources: Sources) -> tuple[list[str], list[Figure]]:
               for name, values in DESCRIPTOR_ACCURACY.rows.items()]
     lines += [*markdown_table(("Measured by", "Made on", "Walked", "Aggregation", "Steps", "Location error (m)",
                                "Baseline (m)", "Category accuracy"), table), ""]
-    if not any(homes_of(result["location_checkpoint"], result) == GENERATOR_VERSION for _, result in benches):
+    current = [(path, result) for path, result in benches
+               if homes_of(result["location_checkpoint"], result) == GENERATOR_VERSION]
+    if not current:
         lines += [_missing_bench(offline, sources), ""]
+    lines += [_aggregation_outcome(sources, path, result) for path, result in current] + ([""] if current else [])
     figures = []
     for path, result in benches:
         homes = homes_of(result["location_checkpoint"], result)
@@ -228,6 +231,24 @@ def descriptor_section(sources: Sources) -> tuple[list[str], list[Figure]]:
                   f"*Location error and category accuracy against the geodesic distance to the goal, "
                   f"{made_on(result['location_checkpoint'], result)}, from `{where}`.*", ""]
     return lines, figures
+
+
+def _aggregation_outcome(sources: Sources, path: Path, result: dict) -> str:
+    """What aggregation did in one walk of the current homes, against the paper's claim that it helps both."""
+    before, after = result["per_step"], result["aggregated"]
+    paper = DESCRIPTOR_ACCURACY.rows
+
+    def moved(key: str, lower_is_better: bool) -> str:
+        better = (after[key] < before[key]) == lower_is_better
+        return "better" if better and after[key] != before[key] else "not better"
+
+    location, category = moved("location_error_m", True), moved("category_accuracy", False)
+    return (f"- `{path.relative_to(sources.root).as_posix()}` ({result['task']}): with f_λ the category is "
+            f"{category} ({before['category_accuracy']:.1%} → {after['category_accuracy']:.1%}; paper, unheard: "
+            f"{paper['without aggregation'][1]} → {paper['with aggregation'][1]} %) and the location is {location} "
+            f"({before['location_error_m']:.2f} → {after['location_error_m']:.2f} m; paper: "
+            f"{paper['without aggregation'][0]} → {paper['with aggregation'][0]} m), its sound-blind baseline going "
+            f"{before['baseline_error_m']:.2f} → {after['baseline_error_m']:.2f} m over the same steps.")
 
 
 def _plot_descriptor(result: dict, out: Path) -> Path:

@@ -44,6 +44,19 @@ def run_config(run: Path) -> dict:
     return _stage_configs(run)[-1][1]
 
 
+_TASK_LINES = {"unheard": "-", "distractor": "--", "heard": ":"}
+
+
+def run_style(config: dict) -> dict:
+    """A run's line in the training figure: its agent's colour (:func:`~savibench.figures.agent_color`, as in
+    every figure), dashed when trained on distractor, fainter for each further training seed."""
+    from savibench.figures import agent_color
+
+    agent = config.get("agent", "?") + (f"/{config['ablation']}" if config.get("ablation") else "")
+    return {"color": agent_color(agent), "linestyle": _TASK_LINES.get(config.get("task"), "-."),
+            "alpha": max(0.4, 1.0 - 0.3 * int(config.get("seed") or 0))}
+
+
 def _shared_stages(run: Path, stages: list[tuple[Path, dict]]) -> list[dict]:
     """The earlier stages the run's ``run.json`` records that were trained in another run's folder (an ablation's
     stage 1, shared with the full model's run): their records, as the run's header keeps them."""
@@ -64,6 +77,19 @@ def _validation_cell(record: dict) -> str:
             f"{record['steps']:,} steps")
 
 
+def _stage_one_note(run: Path, stages: list[tuple[Path, dict]]) -> str:
+    """'; stage 1 counted at the 716,800 steps of the checkpoint stage 2 started from, of 1,001,472 trained' when
+    stage 2 began before the run's own stage 1's last update (from its best checkpoint), else ''."""
+    from savibench.train.run_dir import RunDirectory
+
+    recorded = (RunDirectory(stages[-1][0]).header() or {}).get("stages") or []
+    trained = RunDirectory(stages[0][0]).trained_steps()
+    if not recorded or int(recorded[0]["steps"]) >= trained:
+        return ""
+    return (f"; stage 1 counted at the {int(recorded[0]['steps']):,} steps of the checkpoint stage 2 started from, "
+            f"of {trained:,} trained")
+
+
 def _row(run: Path, train: list[dict], val: list[dict]) -> list[str]:
     from savibench.train.run_dir import RunDirectory
 
@@ -76,7 +102,7 @@ def _row(run: Path, train: list[dict], val: list[dict]) -> list[str]:
     if count > 1:
         trained = sum(int(stage["steps"]) for stage in shared)
         note = (f"; stage 1 shared, counted at the {trained:,} steps of the checkpoint stage 2 started from"
-                if shared else "")
+                if shared else _stage_one_note(run, stages))
         final_stage, final_config = stages[-1]
         finished = RunDirectory(final_stage).trained_steps() >= int(final_config["steps"])
         done += f" over both stages ({'both done' if finished else f'in stage {count} of 2'}{note})"
@@ -117,7 +143,9 @@ def training_section(sources: Sources) -> tuple[list[str], list[Figure]]:
     presets = ", ".join(sorted({str(run_config(run).get("preset", "?")) for run in runs}))
     title = (f"Training runs on {versions_text()}, {presets} preset (the name's -sN: training seed N): means over "
              "training episodes; validation Success")
-    figure = Figure(name, lambda out: plot_runs(runs, out, labels=[run.name for run in runs], title=title))
+    styles = [run_style(run_config(run)) for run in runs]
+    figure = Figure(name, lambda out: plot_runs(runs, out, labels=[run.name for run in runs], title=title,
+                                                styles=styles))
     lines += [f"Every committed training run of a learning agent on these homes (`runs/*-{simulator_tag()}-*`), "
               "from its `metrics.jsonl`: the first four panels are means over the training episodes that ended in "
               "each update (trailing over a twentieth of the run), the last the validation Success the trainer "

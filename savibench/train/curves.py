@@ -8,7 +8,8 @@ no episode ended leave a gap. :func:`plot_runs` overlays several runs (seeds, ag
 SPL, reward, mean episode length and validation success.
 
 A two-stage run (SAVi's, SMT+Audio's) is read as one curve over its whole budget (:func:`read_run_metrics`):
-stage 1's records (``RUN/stage-1``) first, then the run's own, its steps counted after the earlier stages'.
+stage 1's records (``RUN/stage-1``) up to the checkpoint stage 2 started from, then the run's own, its steps
+counted after the earlier stages'.
 """
 
 from __future__ import annotations
@@ -51,7 +52,8 @@ def read_run_metrics(run_dir: str | Path) -> tuple[list[dict], list[dict], list[
     """The train and val records of a run across its training stages, and the env steps at which each later
     stage began: stage 1's records (``RUN/stage-1``, when the run trained its own) first, then the run's own,
     their steps counted after the earlier stages' (``run.json``'s ``stages``; a stage 1 shared from another run
-    through ``--stage-one-from`` counts too, though its records are that run's). A single-stage run reads as
+    through ``--stage-one-from`` counts too, though its records are that run's). Stage 1's records end at the
+    checkpoint stage 2 started from: the updates after it were not carried on. A single-stage run reads as
     :func:`read_metrics`, with no boundaries."""
     from savibench.train.run_dir import RunDirectory
     from savibench.train.stages import STAGE_ONE_DIR
@@ -68,6 +70,8 @@ def read_run_metrics(run_dir: str | Path) -> tuple[list[dict], list[dict], list[
     earlier = sum(int(stage["steps"]) for stage in (RunDirectory(run).header() or {}).get("stages") or [])
     if earlier:
         boundaries.append(earlier)
+    # stage 2 starts from a checkpoint of stage 1 (its best, say): stage 1's updates after it were not carried on
+    train, val = ([r for r in records if r["steps"] <= earlier] for records in (train, val))
     shift = [{**record, "steps": record["steps"] + earlier} for record in own_train + own_val]
     return train + shift[:len(own_train)], val + shift[len(own_train):], boundaries
 
@@ -151,24 +155,27 @@ def episode_curve(train: list[dict], key: str, boundaries: Sequence[int] = ()) -
 
 
 def plot_runs(run_dirs: list[str | Path], out: str | Path, labels: list[str] | None = None,
-              title: str | None = None) -> Path:
+              title: str | None = None, styles: list[dict] | None = None) -> Path:
     """Overlay several runs' smoothed success, SPL, episode reward and episode length on training episodes, and
-    their validation success (PNG at ``out``); two-stage runs over both stages (:func:`read_run_metrics`)."""
+    their validation success (PNG at ``out``); two-stage runs over both stages (:func:`read_run_metrics`).
+    ``styles``: matplotlib line properties per run (colour, line style), else matplotlib's cycle."""
     runs = [read_run_metrics(run_dir) for run_dir in run_dirs]
     labels = labels or [Path(run_dir).resolve().name for run_dir in run_dirs]
+    styles = styles or [{} for _ in run_dirs]
     fig, grid = plt.subplots(2, 3, figsize=(15, 8.6), dpi=120)
     axes, legend_cell = list(grid.flat[:5]), grid.flat[5]
     panels = (("success", "Success (%)", 100), ("spl", "SPL (%)", 100), ("reward", "episode reward", 1),
               ("length", "env steps per episode", 1))
-    for (train, val, boundaries), label in zip(runs, labels, strict=True):
+    for (train, val, boundaries), label, style in zip(runs, labels, styles, strict=True):
         if val:
             val_steps, val_success = _series(val, "val_success")
-            axes[4].plot(val_steps, val_success * 100, "o-", markersize=2.5, linewidth=1, label=label)
+            axes[4].plot(val_steps, val_success * 100, marker="o", markersize=2.5, linewidth=1, label=label,
+                         **style)
         else:
-            axes[4].plot([], [], label=label)  # keeps the colours of the other panels
+            axes[4].plot([], [], label=label, **style)  # keeps the colours of the other panels
         for ax, (key, title_, scale) in zip(axes[:len(panels)], panels, strict=True):
             steps, curve = episode_curve(train, key, boundaries)
-            ax.plot(steps, curve * scale, label=label)
+            ax.plot(steps, curve * scale, label=label, **style)
             ax.set_title(f"{title_}, training episodes")
     axes[4].set_title("Success (%), validation episodes")
     for ax in axes:
