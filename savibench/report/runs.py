@@ -25,9 +25,17 @@ def _made_on_cell(results: dict) -> str:
             f"{acoustics_recorded(simulator)}")
 
 
-def _row(sources: Sources, path: Path, results: dict) -> list[str]:
+def _fingerprint(results: dict) -> str:
+    """What makes two results files the same measurement: agent, version, task, seeds and metrics."""
+    import json
+
+    return json.dumps([results_label(results), results["agent"]["version"], results["task"], results["seed"],
+                       results["budget"].get("training_seed"), results["aggregate"]], sort_keys=True)
+
+
+def _row(sources: Sources, path: Path, results: dict, on_boards: set[str]) -> list[str]:
     seed = results["budget"].get("training_seed")
-    notes = []
+    notes = ["the board's entry" if _fingerprint(results) in on_boards else ""]
     if results.get("ablated_observations"):
         notes.append("observations zeroed: " + ", ".join(results["ablated_observations"]))
     keys = [k for k in results["privileged_keys"] if not (results["perfect_stopping"] and k == "on_view_point")]
@@ -36,7 +44,7 @@ def _row(sources: Sources, path: Path, results: dict) -> list[str]:
     return [f"`{path.relative_to(sources.root).as_posix()}`", f"{results_label(results)} {results['agent']['version']}",
             *(format_metric(m, results["aggregate"][m]) for m in ("success", "spl", "dtg")), budget_text(results),
             (f"train {seed}, " if seed is not None else "") + f"eval {results['seed']}", _made_on_cell(results),
-            "; ".join(notes)]
+            "; ".join(note for note in notes if note)]
 
 
 def _seeds(found: list[dict]) -> list[str]:
@@ -95,13 +103,15 @@ def runs_section(sources: Sources) -> list[str]:
     if not found:
         return [*lines, "None: no results file is committed under `runs/`.", ""]
     entries = [sources.results(e) for task in NAVIGATION_TASKS for e in sources.entries(task)]
-    lines += ["Results files kept beside the training runs in `runs/` (other training seeds, longer runs, "
-              "diagnostics, ablated observations); not leaderboard entries, but replayed like them when made on the "
-              f"current homes ({GENERATOR_VERSION}). Success and SPL in %, DTG in metres, 95 % scene-clustered "
-              "intervals.", ""]
+    on_boards = {_fingerprint(results) for results in entries}
+    lines += ["Results files kept beside the training runs in `runs/`: the files the boards' entries were submitted "
+              "from (Notes: the board's entry; the same numbers as Tables 1-3), and those of other training seeds, "
+              "longer runs, diagnostics and ablated observations, which are not entries but are replayed like them "
+              f"when made on the current homes ({GENERATOR_VERSION}). Success and SPL in %, DTG in metres, 95 % "
+              "scene-clustered intervals.", ""]
     for title, current in ((f"On the current homes ({GENERATOR_VERSION})", True),
                            ("On older homes (not comparable with the rows above)", False)):
-        rows = [_row(sources, path, results) for path, results in found
+        rows = [_row(sources, path, results, on_boards) for path, results in found
                 if (results["simulator"].get("generator_version") == GENERATOR_VERSION) == current]
         lines += [f"### {title}", "", *(markdown_table(COLUMNS, rows) if rows else ["None."]), ""]
     every = entries + [results for _, results in found]
