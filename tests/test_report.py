@@ -100,6 +100,17 @@ def test_a_paper_agent_sits_beside_the_papers_row_and_older_homes_are_kept_apart
     assert f"| unheard | chen 1.0 | {success} |" in older and "cpu, g1, -" in older  # its acoustics as recorded
 
 
+def test_a_runs_results_file_that_an_entry_was_submitted_from_says_so(tmp_path, small_results):
+    root = _board(tmp_path, small_results, agent="chen")
+    chen = {**small_results, "agent": {**small_results["agent"], "name": "chen"}}
+    save_results(root / "runs" / "chen-a" / "results-unheard.json", chen)  # the entry's source
+    save_results(root / "runs" / "chen-b" / "results-unheard.json", {**chen, "seed": chen["seed"] + 1})  # another
+    section = build_report(root, replay=False).markdown.split("## Results files of the committed runs")[1]
+    rows = {line.split(" | ")[0]: line for line in section.splitlines() if line.startswith("| `runs/")}
+    assert "| the board's entry; privileged: oracle_action |" in rows["| `runs/chen-a/results-unheard.json`"]
+    assert "the board's entry" not in rows["| `runs/chen-b/results-unheard.json`"]
+
+
 @pytest.mark.parametrize(("low", "high", "expected"), [(0.01, 0.2, HELD), (-0.2, -0.01, NOT_HELD),
                                                        (-0.05, 0.1, NOT_RESOLVED), (0.0, 0.1, NOT_RESOLVED)])
 def test_a_claim_is_held_only_when_its_interval_excludes_zero(low, high, expected):
@@ -195,6 +206,11 @@ def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp
     # stage 2 only, from the full model's stage 1: its 100 steps count on from that stage's 200
     run(f"savi-oracle-descriptor-unheard-cpu-{tag}-s0", ablation, train, stages=({"steps": 200, "wall_seconds": 3600},))
     run("chen-unheard-cpu-g1a0-s0", {"agent": "chen", "task": "unheard", "steps": 400}, train)  # older homes
+    # stage 2 started from stage 1's best checkpoint (100 steps), before stage 1's last update (200)
+    later = [{**record, "update": 2, "steps": 200} for record in train]
+    run(f"smt-distractor-cpu-{tag}-s0", {"agent": "smt", "task": "distractor", "steps": 200}, train,
+        stages=({"steps": 100},))
+    run(f"smt-distractor-cpu-{tag}-s0/stage-1", {"agent": "smt", "task": "distractor", "steps": 200}, train + later)
     (root / "plan.toml").write_text('preset = "cpu"\nbudget = 400\n'
                                     '[[entry]]\nagent = "savi"\ntrain_task = "unheard"\ntasks = ["heard", "unheard"]\n'
                                     '[[entry]]\nagent = "savi"\ntrain_task = "distractor"\ntasks = ["distractor"]\n'
@@ -214,6 +230,8 @@ def test_training_curves_show_the_current_homes_rl_runs_and_how_far_each_got(tmp
             "stage 2 started from) | "
             "12.5% [0.3, 52.7] of 8 at 300 steps | "
             "1.5 h (of which stage 1, shared: 1.0 h) |") in markdown
+    assert (f"| `runs/smt-distractor-cpu-{tag}-s0` | smt | distractor | 200 of 400 over both stages (in stage 2 of "
+            "2; stage 1 counted at the 100 steps of the checkpoint stage 2 started from, of 200 trained) |") in markdown
     assert "g1a0" not in markdown and f"gan-unheard-cpu-{tag}" not in markdown.split("## Training curves")[1]
     # a method without an entry says where the plan beside the boards stands for it, on each task it evaluates
     heard = markdown.split("### Heard sounds")[1].split("### Unheard sounds")[0]
