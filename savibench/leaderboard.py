@@ -420,7 +420,8 @@ def budget_amount(budget: dict) -> str | None:
 
 
 def budget_text(entry: dict) -> str:
-    """The training budget of a leaderboard entry or results file, e.g. ``0.91M steps (cpu preset, 1.5 h, seed 0)``."""
+    """The training budget of a leaderboard entry or results file, e.g. ``0.91M steps (cpu preset, 1.5 h, seed 0)``;
+    a two-stage agent's says what each stage adds (``2 stages: 0.72M + 1.00M``)."""
     budget = entry.get("budget") or {}
     text = budget_amount(budget)
     if text is None:
@@ -428,8 +429,9 @@ def budget_text(entry: dict) -> str:
     details = [f"{budget['training_preset']} preset"] if budget.get("training_preset") else []
     if budget.get("training_epochs"):  # the epoch the evaluated weights were saved at (best.pt: the best on val)
         details.append(f"weights of epoch {budget['training_epochs']}")
-    if budget.get("training_stage_steps"):
-        details.append(f"{len(budget['training_stage_steps'])} stages")
+    if budget.get("training_stage_steps"):  # each stage's env steps behind the weights (stage 2 from stage 1's best)
+        details.append(f"{len(budget['training_stage_steps'])} stages: "
+                       + " + ".join(f"{steps / 1e6:.2f}M" for steps in budget["training_stage_steps"]))
     if budget.get("training_task") and budget["training_task"] != entry.get("task"):
         details.insert(0, f"trained on {budget['training_task']}")
     if budget.get("training_wall_seconds"):

@@ -387,5 +387,5 @@ def test_budgets_say_how_an_agent_was_trained():
     assert boards.budget_text(offline) == "20k offline pairs (cpu preset, weights of epoch 4)"  # not "0 steps"
     staged = {"budget": {"training_steps": 3_000_000, "training_stage_steps": [1_000_000, 2_000_000],
                          "training_preset": "cpu"}}
-    assert boards.budget_text(staged) == "3.00M steps (cpu preset, 2 stages)"
+    assert boards.budget_text(staged) == "3.00M steps (cpu preset, 2 stages: 1.00M + 2.00M)"
     assert boards.budget_text({"budget": {"training_steps": None}}) == "-"
