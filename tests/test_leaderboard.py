@@ -389,3 +389,11 @@ def test_budgets_say_how_an_agent_was_trained():
                          "training_preset": "cpu"}}
     assert boards.budget_text(staged) == "3.00M steps (cpu preset, 2 stages: 1.00M + 2.00M)"
     assert boards.budget_text({"budget": {"training_steps": None}}) == "-"
+
+
+def test_each_committed_boards_table_is_what_its_entries_make():
+    root = Path(__file__).resolve().parents[1] / "leaderboards"
+    for task in ("heard", "unheard", "distractor", "matrix"):
+        board = root / f"{task}.json"
+        if board.is_file():
+            assert (root / f"{task}.md").read_text() == boards.board_markdown(json.loads(board.read_text())), task
