@@ -35,7 +35,8 @@ def _fingerprint(results: dict) -> str:
 
 def _row(sources: Sources, path: Path, results: dict, on_boards: set[str]) -> list[str]:
     seed = results["budget"].get("training_seed")
-    notes = ["the board's entry" if _fingerprint(results) in on_boards else ""]
+    notes = ["the board's entry" if _fingerprint(results) in on_boards else "",
+             "the shipped float16 weights" if results["agent"].get("checkpoint_shipped") else ""]
     if results.get("ablated_observations"):
         notes.append("observations zeroed: " + ", ".join(results["ablated_observations"]))
     keys = [k for k in results["privileged_keys"] if not (results["perfect_stopping"] and k == "on_view_point")]
