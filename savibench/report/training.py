@@ -51,18 +51,24 @@ def run_style(config: dict) -> dict:
     """A run's line in the training figure: its agent's colour (:func:`~savibench.figures.agent_color`, as in
     every figure), dashed when trained on distractor, fainter for each further training seed."""
     from savibench.figures import agent_color
+    from savibench.leaderboard import entry_label
 
-    agent = config.get("agent", "?") + (f"/{config['ablation']}" if config.get("ablation") else "")
+    agent = entry_label({"agent": config.get("agent", "?"), "variant": config.get("ablation"),
+                         "perfect_stopping": False})
     return {"color": agent_color(agent), "linestyle": _TASK_LINES.get(config.get("task"), "-."),
             "alpha": max(0.4, 1.0 - 0.3 * int(config.get("seed") or 0))}
 
 
-def _shared_stages(run: Path, stages: list[tuple[Path, dict]]) -> list[dict]:
-    """The earlier stages the run's ``run.json`` records that were trained in another run's folder (an ablation's
-    stage 1, shared with the full model's run): their records, as the run's header keeps them."""
+def _recorded_stages(stages: list[tuple[Path, dict]]) -> list[dict]:
+    """The earlier stages the run's latest ``run.json`` records (their env steps behind its weights)."""
     from savibench.train.run_dir import RunDirectory
 
-    recorded = (RunDirectory(stages[-1][0]).header() or {}).get("stages") or []
+    return (RunDirectory(stages[-1][0]).header() or {}).get("stages") or []
+
+
+def _shared_stages(recorded: list[dict], stages: list[tuple[Path, dict]]) -> list[dict]:
+    """The ``recorded`` stages that were trained in another run's folder (an ablation's stage 1, shared with the
+    full model's run): their records, as the run's header keeps them."""
     return recorded[:max(0, len(recorded) - (len(stages) - 1))]
 
 
@@ -77,12 +83,11 @@ def _validation_cell(record: dict) -> str:
             f"{record['steps']:,} steps")
 
 
-def _stage_one_note(run: Path, stages: list[tuple[Path, dict]]) -> str:
+def _stage_one_note(recorded: list[dict], stages: list[tuple[Path, dict]]) -> str:
     """'; stage 1 counted at the 716,800 steps of the checkpoint stage 2 started from, of 1,001,472 trained' when
     stage 2 began before the run's own stage 1's last update (from its best checkpoint), else ''."""
     from savibench.train.run_dir import RunDirectory
 
-    recorded = (RunDirectory(stages[-1][0]).header() or {}).get("stages") or []
     trained = RunDirectory(stages[0][0]).trained_steps()
     if not recorded or int(recorded[0]["steps"]) >= trained:
         return ""
@@ -95,14 +100,15 @@ def _row(run: Path, train: list[dict], val: list[dict]) -> list[str]:
 
     stages = _stage_configs(run)
     config = stages[-1][1]
-    shared = _shared_stages(run, stages)
+    recorded = _recorded_stages(stages)
+    shared = _shared_stages(recorded, stages)
     budget = sum(int(stage["steps"]) for stage in shared) + sum(int(c["steps"]) for _, c in stages)
     count = len(shared) + len(stages)
     done = f"{train[-1]['steps'] if train else 0:,} of {budget:,}"
     if count > 1:
         trained = sum(int(stage["steps"]) for stage in shared)
         note = (f"; stage 1 shared, counted at the {trained:,} steps of the checkpoint stage 2 started from"
-                if shared else _stage_one_note(run, stages))
+                if shared else _stage_one_note(recorded, stages))
         final_stage, final_config = stages[-1]
         finished = RunDirectory(final_stage).trained_steps() >= int(final_config["steps"])
         done += f" over both stages ({'both done' if finished else f'in stage {count} of 2'}{note})"
